@@ -1,0 +1,21 @@
+//! The controllers the vehicle runs: PID, the depth cascade, heading and speed loops, gain sets.
+
+pub mod autopilot;
+pub mod pid;
+
+pub use autopilot::{DepthLoop, Feedback, GainSet, HeadingLoop, SpeedLoop};
+pub use pid::{Pid, PidGains};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ControlError {
+    #[error("{origin}: {message}")]
+    Toml { origin: String, message: String },
+    #[error("{origin}: `{key}` {why}")]
+    Invalid { origin: String, key: String, why: String },
+    #[error("failed to read {path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+}

@@ -1,0 +1,148 @@
+//! A discrete PID: parallel form u = K_p·e + K_i·∫e + K_d·ė, derivative on the measurement
+//! (no kick on reference steps) through a first-order filter, output limits, and anti-windup by
+//! conditional integration (the integrator holds while the output is saturated and the error
+//! would drive it further into saturation; Åström & Hägglund 2006 §3.5).
+
+use serde::{Deserialize, Serialize};
+
+/// Gains and limits of one PID loop.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PidGains {
+    pub kp: f64,
+    #[serde(default)]
+    pub ki: f64,
+    #[serde(default)]
+    pub kd: f64,
+    /// Time constant of the derivative filter, s (0 = unfiltered).
+    #[serde(default)]
+    pub tf_s: f64,
+    /// Output limits [min, max].
+    pub output_min: f64,
+    pub output_max: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pid {
+    pub gains: PidGains,
+    integral: f64,
+    last_measurement: Option<f64>,
+    filtered_rate: f64,
+}
+
+impl Pid {
+    pub fn new(gains: PidGains) -> Pid {
+        Pid {
+            gains,
+            integral: 0.0,
+            last_measurement: None,
+            filtered_rate: 0.0,
+        }
+    }
+
+    pub fn reset(&mut self) {
+        self.integral = 0.0;
+        self.last_measurement = None;
+        self.filtered_rate = 0.0;
+    }
+
+    /// Preloads the integrator so that the output equals `output` for zero error (bumpless start).
+    pub fn preload(&mut self, output: f64) {
+        if self.gains.ki != 0.0 {
+            self.integral = output / self.gains.ki;
+        }
+    }
+
+    /// One update with the error `e` (computed by the caller, wrapped for angles) and the
+    /// measurement `y`, whose filtered difference quotient is the derivative term.
+    pub fn update(&mut self, e: f64, y: f64, dt: f64) -> f64 {
+        let raw = match self.last_measurement {
+            Some(prev) => (y - prev) / dt,
+            None => 0.0,
+        };
+        self.last_measurement = Some(y);
+        let a = if self.gains.tf_s > 0.0 {
+            dt / (self.gains.tf_s + dt)
+        } else {
+            1.0
+        };
+        self.filtered_rate += a * (raw - self.filtered_rate);
+        let rate = self.filtered_rate;
+        self.update_with_rate(e, rate, dt)
+    }
+
+    /// One update where the measurement's rate `y_dot` comes from a sensor (a gyro), so
+    /// the derivative term is −K_d·ẏ.
+    pub fn update_with_rate(&mut self, e: f64, y_dot: f64, dt: f64) -> f64 {
+        let g = &self.gains;
+        let unsat_wo_i = g.kp * e - g.kd * y_dot;
+        let candidate = self.integral + e * dt;
+        let u_candidate = unsat_wo_i + g.ki * candidate;
+        let saturating_high = u_candidate > g.output_max && g.ki * e > 0.0;
+        let saturating_low = u_candidate < g.output_min && g.ki * e < 0.0;
+        if !(saturating_high || saturating_low) {
+            self.integral = candidate;
+        }
+        let u = unsat_wo_i + g.ki * self.integral;
+        if u.is_finite() {
+            u.clamp(g.output_min, g.output_max)
+        } else {
+            0.0
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn gains() -> PidGains {
+        PidGains {
+            kp: 2.0,
+            ki: 0.5,
+            kd: 0.0,
+            tf_s: 0.0,
+            output_min: -1.0,
+            output_max: 1.0,
+        }
+    }
+
+    #[test]
+    fn pi_on_first_order_plant_removes_steady_error() {
+        // ẏ = −y + u, reference 0.5: a PI drives the error to zero.
+        let mut pid = Pid::new(gains());
+        let (mut y, dt) = (0.0, 0.01);
+        for _ in 0..5000 {
+            let u = pid.update(0.5 - y, y, dt);
+            y += dt * (-y + u);
+        }
+        assert!((y - 0.5).abs() < 1e-3, "y = {y}");
+    }
+
+    #[test]
+    fn integrator_does_not_wind_up_in_saturation() {
+        let mut pid = Pid::new(gains());
+        // A large error held for a long time with the output saturated.
+        for _ in 0..10_000 {
+            pid.update(10.0, 0.0, 0.01);
+        }
+        // Without anti-windup the integral would be 1000; conditional integration stops it
+        // where the output first reached the limit, so the output leaves saturation at once.
+        let u = pid.update(-0.6, 0.0, 0.01);
+        assert!(u < 1.0, "output stayed saturated: {u}");
+    }
+
+    #[test]
+    fn derivative_acts_on_measurement_not_reference() {
+        let mut g = gains();
+        g.kd = 1.0;
+        g.ki = 0.0;
+        g.output_min = -100.0;
+        g.output_max = 100.0;
+        let mut pid = Pid::new(g);
+        pid.update(0.0, 0.0, 0.1);
+        // A reference step: error jumps, measurement does not: no derivative kick.
+        let u = pid.update(1.0, 0.0, 0.1);
+        assert!((u - 2.0).abs() < 1e-12, "u = {u}");
+    }
+}

@@ -1,0 +1,479 @@
+//! Fossen's 6-DOF model of the vehicle (VEHICLE.md §2; seed eqs. 2.1–2.33; Fossen 2011 ch. 6–9):
+//!
+//! M_RB ν̇ + C_RB(ν)ν + M_A ν̇_r + C_A(ν_r)ν_r + D(ν_r)ν_r + g(η) = τ_fins + τ_prop,  η̇ = J(η)ν
+//!
+//! with ν_r = ν − ν_c for a constant, irrotational current. Everything here is fixed-size:
+//! one step of the integrator allocates nothing.
+
+use nalgebra::{Matrix3, Matrix6, SVector, Vector3, Vector6};
+
+use super::params::{FinActuator, FinNormal, Params};
+
+/// Length of the state vector: η (6), ν (6), n1, n2 (RPM), δr, δ̇r, δe, δ̇e (rad, rad/s).
+pub const NX: usize = 18;
+pub type State = SVector<f64, NX>;
+
+/// Indices into [`State`].
+pub mod ix {
+    pub const X: usize = 0;
+    pub const Y: usize = 1;
+    pub const Z: usize = 2;
+    pub const PHI: usize = 3;
+    pub const THETA: usize = 4;
+    pub const PSI: usize = 5;
+    pub const U: usize = 6;
+    pub const V: usize = 7;
+    pub const W: usize = 8;
+    pub const P: usize = 9;
+    pub const Q: usize = 10;
+    pub const R: usize = 11;
+    pub const N1: usize = 12;
+    pub const N2: usize = 13;
+    pub const DR: usize = 14;
+    pub const DR_DOT: usize = 15;
+    pub const DE: usize = 16;
+    pub const DE_DOT: usize = 17;
+}
+
+/// Actuator commands: propeller speeds in RPM (1 = port, 2 = starboard), fin angles in rad.
+/// Sign conventions: +δe pitches the nose down, +δr turns the nose to starboard (r > 0).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Command {
+    pub n1_rpm: f64,
+    pub n2_rpm: f64,
+    pub rudder_rad: f64,
+    pub elevator_rad: f64,
+}
+
+/// A lifting surface, precomputed from its parameters.
+#[derive(Debug, Clone, Copy)]
+struct FinModel {
+    pos: Vector3<f64>,
+    /// Index of the body axis the lift acts along (1 = y, 2 = z).
+    axis: usize,
+    actuator: FinActuator,
+    /// ½ρA: the dynamic-pressure factor.
+    half_rho_area: f64,
+    cl_alpha: f64,
+    stall_rad: f64,
+    /// 1/(π e AR) with e = 0.8: induced drag C_Di = C_L² · k.
+    k_induced: f64,
+    cd0: f64,
+    lift_scale: f64,
+}
+
+/// The truth model, ready to integrate.
+#[derive(Debug, Clone)]
+pub struct Vehicle {
+    pub params: Params,
+    m_rb: Matrix6<f64>,
+    m_a: Matrix6<f64>,
+    m_inv: Matrix6<f64>,
+    weight_n: f64,
+    buoyancy_n: f64,
+    r_g: Vector3<f64>,
+    r_b: Vector3<f64>,
+    d_lin: Vector6<f64>,
+    d_quad: Vector6<f64>,
+    fins: [Option<FinModel>; 8],
+    /// ρD⁴ for thrust and ρD⁵ for torque.
+    rho_d4: f64,
+    rho_d5: f64,
+    current_ned: Vector3<f64>,
+    servo_limit_rad: f64,
+    servo_rate_rad_s: f64,
+    pub h: f64,
+}
+
+/// Skew-symmetric S(a) with S(a)b = a × b (Fossen 2011 eq. 2.10).
+fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
+}
+
+/// The rotation R(Θ) from body to NED (zyx convention, Fossen 2011 eq. 2.18).
+pub fn rotation(phi: f64, theta: f64, psi: f64) -> Matrix3<f64> {
+    let (sf, cf) = phi.sin_cos();
+    let (st, ct) = theta.sin_cos();
+    let (sp, cp) = psi.sin_cos();
+    Matrix3::new(
+        cp * ct,
+        -sp * cf + cp * st * sf,
+        sp * sf + cp * cf * st,
+        sp * ct,
+        cp * cf + sf * st * sp,
+        -cp * sf + st * sp * cf,
+        -st,
+        ct * sf,
+        ct * cf,
+    )
+}
+
+/// Coriolis–centripetal forces C(ν)ν of a symmetric 6×6 mass matrix, from its Kirchhoff form
+/// C = [[0, −S(M11ν1 + M12ν2)], [−S(M11ν1 + M12ν2), −S(M21ν1 + M22ν2)]] (Fossen 2011 eq. 3.46/6.43).
+/// For M_A this carries the Munk moments.
+fn coriolis_times_nu(m: &Matrix6<f64>, nu: &Vector6<f64>) -> Vector6<f64> {
+    let mnu = m * nu;
+    let a = Vector3::new(mnu[0], mnu[1], mnu[2]);
+    let b = Vector3::new(mnu[3], mnu[4], mnu[5]);
+    let nu1 = Vector3::new(nu[0], nu[1], nu[2]);
+    let nu2 = Vector3::new(nu[3], nu[4], nu[5]);
+    let f = nu2.cross(&a);
+    let t = nu1.cross(&a) + nu2.cross(&b);
+    Vector6::new(f.x, f.y, f.z, t.x, t.y, t.z)
+}
+
+const RPM_TO_RPS: f64 = 1.0 / 60.0;
+
+impl Vehicle {
+    pub fn new(params: Params) -> Vehicle {
+        let rb = &params.rigid_body;
+        let m = rb.mass_kg;
+        let r_g = Vector3::from(rb.cg_m);
+        let r_b = Vector3::from(rb.cb_m);
+        // M_RB (Fossen 2011 eq. 3.44), inertia given about the body origin.
+        let mut m_rb = Matrix6::zeros();
+        let s_rg = skew(&r_g) * m;
+        m_rb.fixed_view_mut::<3, 3>(0, 0).copy_from(&(Matrix3::identity() * m));
+        m_rb.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-s_rg));
+        m_rb.fixed_view_mut::<3, 3>(3, 0).copy_from(&s_rg);
+        m_rb.fixed_view_mut::<3, 3>(3, 3)
+            .copy_from(&Matrix3::from_diagonal(&Vector3::from(rb.inertia_kg_m2)));
+        let am = &params.added_mass;
+        let m_a = Matrix6::from_diagonal(&-Vector6::new(
+            am.x_udot, am.y_vdot, am.z_wdot, am.k_pdot, am.m_qdot, am.n_rdot,
+        ));
+        let m_inv = (m_rb + m_a)
+            .try_inverse()
+            .unwrap_or_else(Matrix6::identity);
+        let dl = &params.damping_linear;
+        let dq = &params.damping_quadratic;
+        let weight_n = m * rb.gravity_m_s2;
+        let mut fins = [None; 8];
+        for (slot, f) in fins.iter_mut().zip(params.fins.iter()) {
+            *slot = Some(FinModel {
+                pos: Vector3::from(f.position_m),
+                axis: match f.normal {
+                    FinNormal::Y => 1,
+                    FinNormal::Z => 2,
+                },
+                actuator: f.actuator,
+                half_rho_area: 0.5 * rb.rho_kg_m3 * f.area_m2,
+                cl_alpha: f.cl_alpha,
+                stall_rad: f.stall_deg.to_radians(),
+                k_induced: 1.0 / (std::f64::consts::PI * 0.8 * f.aspect_ratio),
+                cd0: f.cd0,
+                lift_scale: f.lift_scale,
+            });
+        }
+        let d = params.propeller.diameter_m;
+        Vehicle {
+            m_rb,
+            m_a,
+            m_inv,
+            weight_n,
+            buoyancy_n: weight_n + rb.buoyancy_offset_n,
+            r_g,
+            r_b,
+            d_lin: Vector6::new(dl.x_u, dl.y_v, dl.z_w, dl.k_p, dl.m_q, dl.n_r),
+            d_quad: Vector6::new(dq.x_uu, dq.y_vv, dq.z_ww, dq.k_pp, dq.m_qq, dq.n_rr),
+            fins,
+            rho_d4: rb.rho_kg_m3 * d.powi(4),
+            rho_d5: rb.rho_kg_m3 * d.powi(5),
+            current_ned: Vector3::from(params.current.ned_m_s),
+            servo_limit_rad: params.servo.limit_deg.to_radians(),
+            servo_rate_rad_s: params.servo.rate_limit_deg_s.to_radians(),
+            h: 1.0 / params.integration.rate_hz,
+            params,
+        }
+    }
+
+    /// The fin-servo position limit, rad.
+    pub fn fin_limit_rad(&self) -> f64 {
+        self.servo_limit_rad
+    }
+
+    /// A state at rest at the origin, level, with everything at zero.
+    pub fn rest_state() -> State {
+        State::zeros()
+    }
+
+    /// Propeller thrust in N of one propeller at `n_rpm` and relative surge speed `u_r`:
+    /// T = ρD⁴K_T(J)|n|n with K_T = K_T0(1 − J/J0), J = u_a/(|n|D), written without the division
+    /// as ρD⁴K_T0(|n|n − u_a·n/(D·J0)) so that it stays smooth through n = 0.
+    pub fn thrust_n(&self, n_rpm: f64, u_r: f64) -> f64 {
+        let p = &self.params.propeller;
+        let n = n_rpm * RPM_TO_RPS;
+        let u_a = u_r * (1.0 - p.wake_fraction);
+        self.rho_d4 * p.kt0 * (n.abs() * n - u_a * n / (p.diameter_m * p.j0))
+    }
+
+    /// Lift coefficient with stall: linear up to the stall angle, then falling to zero at 90°.
+    fn lift_coefficient(f: &FinModel, alpha: f64) -> f64 {
+        let a = alpha.abs();
+        let half_pi = std::f64::consts::FRAC_PI_2;
+        let cl = if a <= f.stall_rad {
+            f.cl_alpha * a
+        } else if a < half_pi {
+            f.cl_alpha * f.stall_rad * (half_pi - a) / (half_pi - f.stall_rad)
+        } else {
+            0.0
+        };
+        cl.copysign(alpha) * f.lift_scale
+    }
+
+    /// Forces and moments of all lifting surfaces, given the relative velocity ν_r and the fin
+    /// positions δr, δe. Each fin sees the local flow v_f = ν_r,1 + ω × r_f; its angle of attack is
+    /// α = δ + atan2(v_n, v_x); lift acts perpendicular to v_f, induced drag along it.
+    fn fin_forces(&self, nu_r: &Vector6<f64>, delta_r: f64, delta_e: f64) -> Vector6<f64> {
+        let v = Vector3::new(nu_r[0], nu_r[1], nu_r[2]);
+        let w = Vector3::new(nu_r[3], nu_r[4], nu_r[5]);
+        let mut tau = Vector6::zeros();
+        for f in self.fins.iter().flatten() {
+            let vf = v + w.cross(&f.pos);
+            let vx = vf.x;
+            let vn = vf[f.axis];
+            let speed2 = vx * vx + vn * vn;
+            if speed2 < 1e-10 {
+                continue;
+            }
+            let speed = speed2.sqrt();
+            let delta = match f.actuator {
+                FinActuator::None => 0.0,
+                FinActuator::Rudder => delta_r,
+                FinActuator::Elevator => delta_e,
+            };
+            let alpha = delta + vn.atan2(vx);
+            let cl = Self::lift_coefficient(f, alpha);
+            let cd = f.cd0 + cl * cl * f.k_induced;
+            let q = f.half_rho_area * speed2;
+            let (lift, drag) = (q * cl, q * cd);
+            let (dx, dn) = (vx / speed, vn / speed);
+            let mut force = Vector3::zeros();
+            force.x = lift * dn - drag * dx;
+            force[f.axis] = -lift * dx - drag * dn;
+            let moment = f.pos.cross(&force);
+            tau += Vector6::new(force.x, force.y, force.z, moment.x, moment.y, moment.z);
+        }
+        tau
+    }
+
+    /// The state derivative ẋ = f(x, command).
+    pub fn derivative(&self, x: &State, cmd: &Command) -> State {
+        let (phi, theta, psi) = (x[ix::PHI], x[ix::THETA], x[ix::PSI]);
+        let nu = x.fixed_rows::<6>(ix::U).into_owned();
+        let r_nb = rotation(phi, theta, psi);
+        let omega = Vector3::new(nu[3], nu[4], nu[5]);
+
+        // Current in the body frame, and its rate of change for a constant NED current.
+        let vc_b = r_nb.transpose() * self.current_ned;
+        let vc_dot_b = -omega.cross(&vc_b);
+        let nu_r = nu - Vector6::new(vc_b.x, vc_b.y, vc_b.z, 0.0, 0.0, 0.0);
+
+        // Restoring forces (Fossen 2011 eq. 4.6) with W and B separately: weight at r_g, buoyancy at r_b.
+        let down_b = r_nb.transpose() * Vector3::z();
+        let f_g = down_b * self.weight_n;
+        let f_b = -down_b * self.buoyancy_n;
+        let m_gb = self.r_g.cross(&f_g) + self.r_b.cross(&f_b);
+        let restoring = Vector6::new(
+            f_g.x + f_b.x,
+            f_g.y + f_b.y,
+            f_g.z + f_b.z,
+            m_gb.x,
+            m_gb.y,
+            m_gb.z,
+        );
+
+        // Damping: linear + quadratic, diagonal (seed 2.18), plus hull lift.
+        let mut damping = Vector6::zeros();
+        for i in 0..6 {
+            damping[i] = (self.d_lin[i] + self.d_quad[i] * nu_r[i].abs()) * nu_r[i];
+        }
+        let hl = &self.params.hull_lift;
+        let (ur, vr, wr) = (nu_r[0], nu_r[1], nu_r[2]);
+        damping[1] += hl.y_uv * ur * vr;
+        damping[2] += hl.z_uw * ur * wr;
+        damping[4] += hl.m_uw * ur * wr;
+        damping[5] += hl.n_uv * ur * vr;
+
+        // Propellers at (x_p, ∓y_p, 0): thrust along x, yaw from differential thrust,
+        // counter-rotating torques in roll.
+        let p = &self.params.propeller;
+        let (n1, n2) = (x[ix::N1], x[ix::N2]);
+        let t1 = self.thrust_n(n1, ur);
+        let t2 = self.thrust_n(n2, ur);
+        let q1 = self.rho_d5 * p.kq0 * (n1 * RPM_TO_RPS).abs() * (n1 * RPM_TO_RPS);
+        let q2 = self.rho_d5 * p.kq0 * (n2 * RPM_TO_RPS).abs() * (n2 * RPM_TO_RPS);
+        let prop = Vector6::new(
+            t1 + t2,
+            0.0,
+            0.0,
+            q1 - q2,
+            0.0,
+            p.y_m * (t1 - t2), // N = −y·T: port (y = −y_p) thrust turns the nose to starboard
+        );
+
+        let fins = self.fin_forces(&nu_r, x[ix::DR], x[ix::DE]);
+
+        let nu_c_dot = Vector6::new(vc_dot_b.x, vc_dot_b.y, vc_dot_b.z, 0.0, 0.0, 0.0);
+        let rhs = prop + fins + restoring + damping
+            - coriolis_times_nu(&self.m_rb, &nu)
+            - coriolis_times_nu(&self.m_a, &nu_r)
+            + self.m_a * nu_c_dot;
+        let nu_dot = self.m_inv * rhs;
+
+        // Kinematics (seed 2.4–2.8): η̇ = J(η)ν.
+        let p_dot = r_nb * Vector3::new(nu[0], nu[1], nu[2]);
+        let (sf, cf) = phi.sin_cos();
+        let ct = theta.cos().abs().max(1e-6).copysign(theta.cos());
+        let tt = theta.sin() / ct;
+        let phi_dot = nu[3] + sf * tt * nu[4] + cf * tt * nu[5];
+        let theta_dot = cf * nu[4] - sf * nu[5];
+        let psi_dot = (sf * nu[4] + cf * nu[5]) / ct;
+
+        // Actuators: propellers first order, fins second order (seed 2.32–2.33) with limits.
+        let max_rpm = p.max_rpm;
+        let sat = |n: f64| if p.saturation { n.clamp(-max_rpm, max_rpm) } else { n };
+        let n1_dot = (sat(cmd.n1_rpm) - n1) / p.tau_s;
+        let n2_dot = (sat(cmd.n2_rpm) - n2) / p.tau_s;
+        let (dr_dot, dr_ddot) = self.servo(x[ix::DR], x[ix::DR_DOT], cmd.rudder_rad);
+        let (de_dot, de_ddot) = self.servo(x[ix::DE], x[ix::DE_DOT], cmd.elevator_rad);
+
+        let mut dx = State::zeros();
+        dx[ix::X] = p_dot.x;
+        dx[ix::Y] = p_dot.y;
+        dx[ix::Z] = p_dot.z;
+        dx[ix::PHI] = phi_dot;
+        dx[ix::THETA] = theta_dot;
+        dx[ix::PSI] = psi_dot;
+        dx.fixed_rows_mut::<6>(ix::U).copy_from(&nu_dot);
+        dx[ix::N1] = n1_dot;
+        dx[ix::N2] = n2_dot;
+        dx[ix::DR] = dr_dot;
+        dx[ix::DR_DOT] = dr_ddot;
+        dx[ix::DE] = de_dot;
+        dx[ix::DE_DOT] = de_ddot;
+        dx
+    }
+
+    /// Second-order fin servo δ̈ = ω_n²(δ_ref − δ) − 2ζω_n δ̇ with the reference limited to the
+    /// position limit and the rate to the rate limit. Returns (δ̇, δ̈).
+    fn servo(&self, delta: f64, rate: f64, reference: f64) -> (f64, f64) {
+        let s = &self.params.servo;
+        let lim = self.servo_limit_rad;
+        let rate_lim = self.servo_rate_rad_s;
+        let r = if reference.is_finite() { reference.clamp(-lim, lim) } else { 0.0 };
+        let mut acc = s.wn_rad_s * s.wn_rad_s * (r - delta) - 2.0 * s.zeta * s.wn_rad_s * rate;
+        if (rate >= rate_lim && acc > 0.0) || (rate <= -rate_lim && acc < 0.0) {
+            acc = 0.0;
+        }
+        (rate.clamp(-rate_lim, rate_lim), acc)
+    }
+
+    /// One fixed step of classic RK4, then the actuator limits are enforced on the state.
+    pub fn step(&self, x: &mut State, cmd: &Command) {
+        let h = self.h;
+        let k1 = self.derivative(x, cmd);
+        let k2 = self.derivative(&(*x + k1 * (0.5 * h)), cmd);
+        let k3 = self.derivative(&(*x + k2 * (0.5 * h)), cmd);
+        let k4 = self.derivative(&(*x + k3 * h), cmd);
+        *x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
+        let lim = self.servo_limit_rad;
+        let rate = self.servo_rate_rad_s;
+        for (pos, vel) in [(ix::DR, ix::DR_DOT), (ix::DE, ix::DE_DOT)] {
+            x[vel] = x[vel].clamp(-rate, rate);
+            if x[pos].abs() > lim {
+                x[pos] = x[pos].clamp(-lim, lim);
+                if x[vel] * x[pos] > 0.0 {
+                    x[vel] = 0.0;
+                }
+            }
+        }
+        x[ix::PSI] = wrap_angle(x[ix::PSI]);
+        x[ix::PHI] = wrap_angle(x[ix::PHI]);
+    }
+
+    /// Whether the state is physically meaningful (finite).
+    pub fn is_finite(x: &State) -> bool {
+        x.iter().all(|v| v.is_finite())
+    }
+}
+
+/// Wraps an angle to (−π, π].
+pub fn wrap_angle(a: f64) -> f64 {
+    let pi = std::f64::consts::PI;
+    let mut w = (a + pi).rem_euclid(2.0 * pi) - pi;
+    if w <= -pi {
+        w += 2.0 * pi;
+    }
+    w
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rotation_is_orthonormal_and_matches_small_angles() {
+        let r = rotation(0.3, -0.2, 1.1);
+        let err = (r.transpose() * r - Matrix3::identity()).norm();
+        assert!(err < 1e-12, "RᵀR − I = {err}");
+        // Pure yaw by 90°: body x points east.
+        let r = rotation(0.0, 0.0, std::f64::consts::FRAC_PI_2);
+        let east = r * Vector3::x();
+        assert!((east - Vector3::y()).norm() < 1e-12);
+    }
+
+    #[test]
+    fn coriolis_does_no_work() {
+        // νᵀC(ν)ν = 0 for a skew-symmetric C (Fossen 2011 property 3.1): the Kirchhoff form is.
+        let v = Vehicle::new(Params::nominal());
+        let nu = Vector6::new(1.5, 0.2, -0.1, 0.05, -0.03, 0.1);
+        for m in [&v.m_rb, &v.m_a] {
+            let work = nu.dot(&coriolis_times_nu(m, &nu));
+            assert!(work.abs() < 1e-9, "power of C(ν)ν = {work}");
+        }
+    }
+
+    #[test]
+    fn munk_moment_has_the_textbook_sign() {
+        // Pitch part of C_A(ν)ν for ν = (u, 0, w): −(Z_ẇ − X_u̇)·u·w moves to the left side;
+        // on the right it is +(X_u̇ − Z_ẇ)·u·w… computed independently: (M_A,11 − M_A,33)·u·w.
+        let v = Vehicle::new(Params::nominal());
+        let (u, w) = (1.5, 0.1);
+        let nu = Vector6::new(u, 0.0, w, 0.0, 0.0, 0.0);
+        let c = coriolis_times_nu(&v.m_a, &nu);
+        let am = &v.params.added_mass;
+        let expected = (-am.x_udot - -am.z_wdot) * u * w;
+        assert!((c[4] - expected).abs() < 1e-9, "{} vs {expected}", c[4]);
+    }
+
+    #[test]
+    fn neutral_vehicle_at_rest_stays_at_rest() {
+        let v = Vehicle::new(Params::nominal());
+        let mut x = Vehicle::rest_state();
+        for _ in 0..1000 {
+            v.step(&mut x, &Command::default());
+        }
+        assert!(x.norm() < 1e-9, "drifted to {x}");
+    }
+
+    #[test]
+    fn wrap_angle_wraps() {
+        let pi = std::f64::consts::PI;
+        assert!((wrap_angle(3.0 * pi / 2.0) + pi / 2.0).abs() < 1e-12);
+        assert!((wrap_angle(-pi) - pi).abs() < 1e-12);
+        assert!((wrap_angle(0.1) - 0.1).abs() < 1e-15);
+    }
+
+    #[test]
+    fn thrust_matches_kt_of_j() {
+        let v = Vehicle::new(Params::nominal());
+        let p = &v.params.propeller;
+        let (n_rpm, u) = (800.0, 1.6);
+        let n = n_rpm / 60.0;
+        let j = u * (1.0 - p.wake_fraction) / (n * p.diameter_m);
+        let kt = p.kt0 * (1.0 - j / p.j0);
+        let expected = 1025.0 * p.diameter_m.powi(4) * kt * n * n;
+        assert!((v.thrust_n(n_rpm, u) - expected).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,328 @@
+//! The truth model's parameter set (VEHICLE.md §2), as data: a TOML file with units in its keys.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+use super::VehicleError;
+
+/// The nominal LoLo-like parameter set shipped with lolo-id.
+pub const NOMINAL_TOML: &str = include_str!("nominal.toml");
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Params {
+    pub name: String,
+    pub rigid_body: RigidBody,
+    pub added_mass: AddedMass,
+    pub damping_linear: LinearDamping,
+    pub damping_quadratic: QuadraticDamping,
+    pub hull_lift: HullLift,
+    pub propeller: Propeller,
+    pub servo: Servo,
+    pub fins: Vec<Fin>,
+    #[serde(default)]
+    pub current: Current,
+    pub integration: Integration,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigidBody {
+    pub mass_kg: f64,
+    pub inertia_kg_m2: [f64; 3],
+    pub cg_m: [f64; 3],
+    pub cb_m: [f64; 3],
+    /// B − W in newtons; 0 is neutral.
+    pub buoyancy_offset_n: f64,
+    pub rho_kg_m3: f64,
+    pub gravity_m_s2: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AddedMass {
+    pub x_udot: f64,
+    pub y_vdot: f64,
+    pub z_wdot: f64,
+    pub k_pdot: f64,
+    pub m_qdot: f64,
+    pub n_rdot: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinearDamping {
+    pub x_u: f64,
+    pub y_v: f64,
+    pub z_w: f64,
+    pub k_p: f64,
+    pub m_q: f64,
+    pub n_r: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct QuadraticDamping {
+    pub x_uu: f64,
+    pub y_vv: f64,
+    pub z_ww: f64,
+    pub k_pp: f64,
+    pub m_qq: f64,
+    pub n_rr: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HullLift {
+    pub z_uw: f64,
+    pub m_uw: f64,
+    pub y_uv: f64,
+    pub n_uv: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Propeller {
+    pub diameter_m: f64,
+    pub kt0: f64,
+    pub j0: f64,
+    pub wake_fraction: f64,
+    pub kq0: f64,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub tau_s: f64,
+    pub max_rpm: f64,
+    pub saturation: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Servo {
+    pub wn_rad_s: f64,
+    pub zeta: f64,
+    pub rate_limit_deg_s: f64,
+    pub limit_deg: f64,
+}
+
+/// Which actuator moves a lifting surface.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FinActuator {
+    None,
+    Rudder,
+    Elevator,
+}
+
+/// The body axis a fin's lift acts along.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FinNormal {
+    Y,
+    Z,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fin {
+    pub name: String,
+    pub actuator: FinActuator,
+    pub position_m: [f64; 3],
+    pub normal: FinNormal,
+    pub area_m2: f64,
+    pub cl_alpha: f64,
+    pub stall_deg: f64,
+    pub aspect_ratio: f64,
+    pub cd0: f64,
+    /// Scales the lift (evaluation cases 3 and 4); 1 is nominal.
+    #[serde(default = "one")]
+    pub lift_scale: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Current {
+    pub ned_m_s: [f64; 3],
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Integration {
+    pub rate_hz: f64,
+}
+
+impl Params {
+    /// The nominal set shipped with lolo-id.
+    pub fn nominal() -> Params {
+        Params::from_toml(NOMINAL_TOML, "nominal.toml").expect("the embedded nominal set is valid")
+    }
+
+    /// Parses a parameter set; `origin` names the file in errors.
+    pub fn from_toml(text: &str, origin: &str) -> Result<Params, VehicleError> {
+        let params: Params = toml::from_str(text).map_err(|e| VehicleError::toml(origin, e))?;
+        params.validate(origin)?;
+        Ok(params)
+    }
+
+    pub fn load(path: &Path) -> Result<Params, VehicleError> {
+        let text = std::fs::read_to_string(path).map_err(|e| VehicleError::Io {
+            path: path.display().to_string(),
+            source: e,
+        })?;
+        Params::from_toml(&text, &path.display().to_string())
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+
+    /// Physical sanity: what would make the simulation meaningless is refused here, by key.
+    pub fn validate(&self, origin: &str) -> Result<(), VehicleError> {
+        let bad = |key: &str, why: &str| {
+            Err(VehicleError::Invalid {
+                origin: origin.to_string(),
+                key: key.to_string(),
+                why: why.to_string(),
+            })
+        };
+        let rb = &self.rigid_body;
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        if !(rb.mass_kg.is_finite() && rb.mass_kg > 0.0 && rb.mass_kg < 1e6) {
+            return bad("rigid_body.mass_kg", "must be positive and below 1e6 kg");
+        }
+        if !rb.inertia_kg_m2.iter().all(|i| i.is_finite() && *i > 0.0) {
+            return bad("rigid_body.inertia_kg_m2", "must be three positive numbers");
+        }
+        if !finite(&rb.cg_m) || !finite(&rb.cb_m) || !rb.buoyancy_offset_n.is_finite() {
+            return bad("rigid_body", "positions and buoyancy offset must be finite");
+        }
+        if !(rb.rho_kg_m3 > 100.0 && rb.rho_kg_m3 < 2000.0) {
+            return bad("rigid_body.rho_kg_m3", "water density must be between 100 and 2000 kg/m^3");
+        }
+        if !(rb.gravity_m_s2 > 0.0 && rb.gravity_m_s2 < 100.0) {
+            return bad("rigid_body.gravity_m_s2", "must be positive");
+        }
+        let am = &self.added_mass;
+        for (k, v) in [
+            ("x_udot", am.x_udot),
+            ("y_vdot", am.y_vdot),
+            ("z_wdot", am.z_wdot),
+            ("k_pdot", am.k_pdot),
+            ("m_qdot", am.m_qdot),
+            ("n_rdot", am.n_rdot),
+        ] {
+            if !(v.is_finite() && v <= 0.0) {
+                return bad(&format!("added_mass.{k}"), "must be finite and <= 0 (SNAME sign)");
+            }
+        }
+        let dl = &self.damping_linear;
+        let dq = &self.damping_quadratic;
+        for (k, v) in [
+            ("damping_linear.x_u", dl.x_u),
+            ("damping_linear.y_v", dl.y_v),
+            ("damping_linear.z_w", dl.z_w),
+            ("damping_linear.k_p", dl.k_p),
+            ("damping_linear.m_q", dl.m_q),
+            ("damping_linear.n_r", dl.n_r),
+            ("damping_quadratic.x_uu", dq.x_uu),
+            ("damping_quadratic.y_vv", dq.y_vv),
+            ("damping_quadratic.z_ww", dq.z_ww),
+            ("damping_quadratic.k_pp", dq.k_pp),
+            ("damping_quadratic.m_qq", dq.m_qq),
+            ("damping_quadratic.n_rr", dq.n_rr),
+        ] {
+            if !(v.is_finite() && v <= 0.0) {
+                return bad(k, "damping must be finite and <= 0 (SNAME sign)");
+            }
+        }
+        let hl = &self.hull_lift;
+        if !finite(&[hl.z_uw, hl.m_uw, hl.y_uv, hl.n_uv]) {
+            return bad("hull_lift", "must be finite");
+        }
+        let p = &self.propeller;
+        if !(p.diameter_m > 0.0 && p.diameter_m < 10.0) {
+            return bad("propeller.diameter_m", "must be between 0 and 10 m");
+        }
+        if !(p.tau_s > 0.0 && p.tau_s < 100.0) {
+            return bad("propeller.tau_s", "must be between 0 and 100 s");
+        }
+        if !(p.max_rpm > 0.0 && p.max_rpm < 1e5) {
+            return bad("propeller.max_rpm", "must be between 0 and 1e5");
+        }
+        if !(p.j0 > 0.0) || !finite(&[p.kt0, p.kq0, p.wake_fraction, p.x_m, p.y_m]) {
+            return bad("propeller", "j0 must be positive and all values finite");
+        }
+        let s = &self.servo;
+        if !(s.wn_rad_s > 0.0 && s.wn_rad_s < 1000.0 && s.zeta > 0.0 && s.zeta < 10.0) {
+            return bad("servo", "wn_rad_s must be in (0, 1000) and zeta in (0, 10)");
+        }
+        if !(s.rate_limit_deg_s > 0.0 && s.limit_deg > 0.0 && s.limit_deg <= 90.0) {
+            return bad("servo", "rate_limit_deg_s must be positive, limit_deg in (0, 90]");
+        }
+        for (i, f) in self.fins.iter().enumerate() {
+            let ok = f.area_m2 >= 0.0
+                && f.area_m2 < 100.0
+                && f.cl_alpha.is_finite()
+                && f.stall_deg > 0.0
+                && f.stall_deg < 90.0
+                && f.aspect_ratio > 0.0
+                && f.cd0 >= 0.0
+                && f.lift_scale.is_finite()
+                && finite(&f.position_m);
+            if !ok {
+                return bad(
+                    &format!("fins[{i}] ({})", f.name),
+                    "area >= 0, stall_deg in (0, 90), aspect_ratio > 0, cd0 >= 0, finite values",
+                );
+            }
+        }
+        if !finite(&self.current.ned_m_s) || self.current.ned_m_s.iter().any(|c| c.abs() > 20.0) {
+            return bad("current.ned_m_s", "must be finite and below 20 m/s");
+        }
+        let r = self.integration.rate_hz;
+        if !(r >= 20.0 && r <= 10_000.0) {
+            return bad("integration.rate_hz", "must be between 20 and 10000 Hz");
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nominal_set_parses_and_round_trips() {
+        let p = Params::nominal();
+        assert_eq!(p.rigid_body.mass_kg, 600.0);
+        assert_eq!(p.fins.len(), 6);
+        let again = Params::from_toml(&p.to_toml(), "round trip").unwrap();
+        assert_eq!(p, again);
+    }
+
+    #[test]
+    fn malformed_toml_names_key_and_line() {
+        let text = NOMINAL_TOML.replace("mass_kg = 600.0", "mass_kg = \"heavy\"");
+        let err = Params::from_toml(&text, "x.toml").unwrap_err().to_string();
+        assert!(err.contains("x.toml"), "{err}");
+        assert!(err.contains("mass_kg"), "{err}");
+        assert!(err.contains("line"), "{err}");
+    }
+
+    #[test]
+    fn unknown_key_is_refused() {
+        let text = NOMINAL_TOML.replace("mass_kg = 600.0", "mass_kg = 600.0\nmas_kg = 1.0");
+        let err = Params::from_toml(&text, "x.toml").unwrap_err().to_string();
+        assert!(err.contains("mas_kg"), "{err}");
+    }
+
+    #[test]
+    fn absurd_values_are_refused() {
+        let text = NOMINAL_TOML.replace("mass_kg = 600.0", "mass_kg = -5.0");
+        let err = Params::from_toml(&text, "x.toml").unwrap_err().to_string();
+        assert!(err.contains("rigid_body.mass_kg"), "{err}");
+    }
+}
