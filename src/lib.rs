@@ -5,7 +5,14 @@
 //! [`vehicle`] and [`sim`] are the truth simulator and its maneuver plans, [`control`] the
 //! controllers the vehicle runs, [`log`] the MCAP / CDR / ros2msg layer.
 
+// `!(x > 0.0)` is how a check also refuses NaN; index loops over the 3 axes read like the equations.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
 pub mod control;
+pub mod ident;
 pub mod log;
+pub mod pipeline;
+pub mod record;
+pub mod report;
 pub mod sim;
 pub mod vehicle;

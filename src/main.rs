@@ -1,1 +1,251 @@
-fn main(){}
+//! The lolo-id command line: parse, call the library, print.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+use lolo_id::pipeline::{self, Input};
+use lolo_id::record::{self, RecordOptions};
+use lolo_id::report::{self as rep, tables};
+
+#[derive(Parser)]
+#[command(
+    name = "lolo-id",
+    version,
+    about = "Identify an AUV's dynamics from its logs and re-tune its speed, depth and heading control",
+    long_about = None
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run the excitation maneuvers on the vehicle simulator and write a ROS 2 MCAP log
+    Record {
+        /// Output log
+        #[arg(short, long, default_value = "logs/run.mcap")]
+        output: PathBuf,
+        /// Scenario: nominal, case1-mass, case2-mass-nosat, case3-elevator, case4-rudder, or a TOML file
+        #[arg(long, default_value = "nominal")]
+        scenario: String,
+        /// Maneuver plan: autotune, quick, long, or a TOML file
+        #[arg(long, default_value = "autotune")]
+        plan: String,
+        /// Random seed of the excitation signals and the sensor noise
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Sensor noise: none, default, or a TOML file
+        #[arg(long, default_value = "default")]
+        noise: String,
+        /// Gain set the simulated vehicle's controllers run (TOML); default: the nominal set
+        #[arg(long)]
+        gains: Option<PathBuf>,
+        /// Overwrite an existing output
+        #[arg(long)]
+        force: bool,
+    },
+    /// Cut a log into maneuvers (from its annotations, or detected from the data)
+    Segment {
+        #[command(flatten)]
+        input: InputArgs,
+        /// Segments file to write [default: beside the log, NAME.segments.json]
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
+    /// Estimate actuator, nonlinear and linear models with cross-validated Fit
+    Estimate {
+        #[command(flatten)]
+        input: InputArgs,
+        /// Segments file (from `segment`, possibly edited) instead of segmenting anew
+        #[arg(long)]
+        segments: Option<PathBuf>,
+        /// Models file to write; the table goes beside it as CSV [default: NAME.models.json beside the log]
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
+}
+
+#[derive(clap::Args)]
+struct InputArgs {
+    /// The log: an MCAP file, several parts of one, or a folder of them
+    #[arg(required = true)]
+    log: Vec<PathBuf>,
+    /// Topic map (TOML) saying which topic and field carries each signal [default: LoLo's]
+    #[arg(long)]
+    map: Option<PathBuf>,
+    /// Rate of the dataset's uniform time grid, Hz
+    #[arg(long, default_value_t = 20.0)]
+    rate: f64,
+}
+
+impl InputArgs {
+    fn input(&self) -> Input {
+        Input {
+            logs: self.log.clone(),
+            map: self.map.clone(),
+            rate_hz: Some(self.rate),
+        }
+    }
+    /// NAME.suffix beside the (first) log.
+    fn beside(&self, suffix: &str) -> PathBuf {
+        let first = &self.log[0];
+        let stem = first
+            .file_stem()
+            .unwrap_or_default()
+            .to_string_lossy()
+            .to_string();
+        first.with_file_name(format!("{stem}{suffix}"))
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Command::Record {
+            output,
+            scenario,
+            plan,
+            seed,
+            noise,
+            gains,
+            force,
+        } => {
+            let opts = RecordOptions {
+                output,
+                scenario,
+                plan,
+                seed,
+                noise,
+                gains,
+                force,
+            };
+            cmd_record(&opts)
+        }
+        Command::Segment { input, output } => {
+            let ds = input.input().dataset()?;
+            print_data_issues(&ds);
+            let segs = pipeline::segments(&ds, None)?;
+            print!("{}", tables::segments_table(&segs));
+            let out = output.unwrap_or_else(|| input.beside(".segments.json"));
+            rep::write_atomic(&out, serde_json::to_string_pretty(&segs)?.as_bytes())
+                .with_context(|| format!("writing {}", out.display()))?;
+            println!("wrote {} ({} segments)", out.display(), segs.segments.len());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Estimate {
+            input,
+            segments,
+            output,
+        } => {
+            let started = std::time::Instant::now();
+            let (ds, segs, models) =
+                pipeline::estimate_models(&input.input(), segments.as_deref())?;
+            print_data_issues(&ds);
+            print!("{}", tables::segments_table(&segs));
+            println!();
+            print!("{}", tables::models_table(&models));
+            for w in &models.warnings {
+                eprintln!("warning: {w}");
+            }
+            let out = output.unwrap_or_else(|| input.beside(".models.json"));
+            let csv_path = out.with_extension("csv");
+            rep::write_atomic(&out, serde_json::to_string_pretty(&models)?.as_bytes())
+                .with_context(|| format!("writing {}", out.display()))?;
+            rep::write_atomic(&csv_path, &tables::models_csv(&models)?)
+                .with_context(|| format!("writing {}", csv_path.display()))?;
+            println!(
+                "wrote {} and {} in {:.2} s",
+                out.display(),
+                csv_path.display(),
+                started.elapsed().as_secs_f64()
+            );
+            let failed = models.models.iter().filter(|m| m.error.is_some()).count();
+            Ok(if failed == 0 {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(2)
+            })
+        }
+    }
+}
+
+fn print_data_issues(ds: &lolo_id::ident::Dataset) {
+    for i in ds.issues.iter().take(30) {
+        eprintln!("data: {}: {}", i.topic, i.what);
+    }
+    if ds.issues.len() > 30 {
+        eprintln!("data: … {} more issues", ds.issues.len() - 30);
+    }
+    for w in &ds.warnings {
+        eprintln!("warning: {w}");
+    }
+}
+
+fn cmd_record(opts: &RecordOptions) -> anyhow::Result<ExitCode> {
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        // A second Ctrl-C while finishing is ignored: the file is being closed.
+        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst));
+    }
+    let (cfg, _) = record::prepare(opts)?;
+    let total = cfg.plan.duration_s();
+    let bar =
+        ProgressBar::with_draw_target(Some(total.ceil() as u64), ProgressDrawTarget::stderr());
+    bar.set_style(
+        ProgressStyle::with_template("recording {bar:40} {pos}/{len} s simulated ({eta} left)")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let summary = record::record(opts, &stop, |t| bar.set_position(t as u64))
+        .with_context(|| format!("recording {} failed", opts.output.display()))?;
+    bar.finish_and_clear();
+    let w = &summary.written;
+    let total_msgs: u64 = w.messages.values().sum();
+    println!(
+        "wrote {} ({:.2} MB): scenario {}, plan {}, seed {}",
+        w.path.display(),
+        w.bytes as f64 / 1e6,
+        summary.scenario,
+        summary.plan,
+        opts.seed
+    );
+    println!(
+        "simulated {:.1} s in {:.2} s wall ({:.0}x real time), {} RK4 steps, {} maneuvers, {} guard trips",
+        summary.run.simulated_s,
+        summary.wall_s,
+        summary.run.simulated_s / summary.wall_s.max(1e-9),
+        summary.run.steps,
+        summary.run.maneuvers_completed,
+        summary.run.guard_trips
+    );
+    println!("{:<32} {:>9}", "topic", "messages");
+    for (topic, n) in &w.messages {
+        println!("{topic:<32} {n:>9}");
+    }
+    println!("{:<32} {:>9}", "total", total_msgs);
+    if summary.run.interrupted {
+        eprintln!(
+            "interrupted: the log holds the first {:.1} s of {:.1} s and says so in its metadata",
+            summary.run.simulated_s, total
+        );
+        return Ok(ExitCode::from(130));
+    }
+    Ok(ExitCode::SUCCESS)
+}

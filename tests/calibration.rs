@@ -91,7 +91,10 @@ fn target3_pitch_disturbance_decays() {
             max_after_60 = max_after_60.max((x[ix::THETA] - trim).abs());
         }
     });
-    println!("target 3: |θ − θ_trim| after 60 s at most {:.3}°", max_after_60 / DEG);
+    println!(
+        "target 3: |θ − θ_trim| after 60 s at most {:.3}°",
+        max_after_60 / DEG
+    );
     // Settled: within 0.5° (5 % of the disturbance) from 60 s on.
     assert!(max_after_60 < 0.5 * DEG, "{}°", max_after_60 / DEG);
 }
@@ -122,7 +125,10 @@ fn target4_elevator_step_pitch() {
     assert!((5.0..=30.0).contains(&theta.abs()), "θ = {theta}°");
     assert!(theta < 0.0, "+δe pitches the nose down");
     // Settled within 20 s: it moves by less than 5 % of the final value afterwards.
-    assert!(spread < 0.05 * theta.abs(), "still moving by {spread}° after 20 s");
+    assert!(
+        spread < 0.05 * theta.abs(),
+        "still moving by {spread}° after 20 s"
+    );
     let _ = at20;
 }
 
@@ -136,7 +142,9 @@ fn target5_rudder_step_yaw_rate_roll_and_directional_stability() {
         ..straight(rpm)
     };
     let mut max_roll = 0.0f64;
-    run(&v, &mut x, cmd, 60.0, |_, x| max_roll = max_roll.max(x[ix::PHI].abs()));
+    run(&v, &mut x, cmd, 60.0, |_, x| {
+        max_roll = max_roll.max(x[ix::PHI].abs())
+    });
     let r = x[ix::R] / DEG;
     println!(
         "target 5: +20° rudder -> r = {r:.2} °/s, |φ| up to {:.2}°",
@@ -147,7 +155,10 @@ fn target5_rudder_step_yaw_rate_roll_and_directional_stability() {
     run(&v, &mut x, straight(rpm), 60.0, |_, _| {});
     let r_after = x[ix::R] / DEG;
     println!("target 5: 60 s after the rudder returns to 0°: r = {r_after:.4} °/s");
-    assert!(r_after.abs() < 0.05, "yaw rate does not decay: {r_after} °/s");
+    assert!(
+        r_after.abs() < 0.05,
+        "yaw rate does not decay: {r_after} °/s"
+    );
 }
 
 #[test]

@@ -44,8 +44,7 @@ impl GainSet {
             ("heading", &g.heading),
         ] {
             let vals = [p.kp, p.ki, p.kd, p.tf_s, p.output_min, p.output_max];
-            if !vals.iter().all(|v| v.is_finite()) || p.output_min >= p.output_max || p.tf_s < 0.0
-            {
+            if !vals.iter().all(|v| v.is_finite()) || p.output_min >= p.output_max || p.tf_s < 0.0 {
                 return Err(ControlError::Invalid {
                     origin: origin.into(),
                     key: name.into(),
@@ -166,7 +165,10 @@ mod tests {
     #[test]
     fn nominal_gains_parse() {
         let g = GainSet::nominal();
-        assert!(g.pitch.kp < 0.0, "+δe pitches the nose down: pitch gains are negative");
+        assert!(
+            g.pitch.kp < 0.0,
+            "+δe pitches the nose down: pitch gains are negative"
+        );
         assert!(g.heading.kp > 0.0);
     }
 

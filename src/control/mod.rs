@@ -11,7 +11,11 @@ pub enum ControlError {
     #[error("{origin}: {message}")]
     Toml { origin: String, message: String },
     #[error("{origin}: `{key}` {why}")]
-    Invalid { origin: String, key: String, why: String },
+    Invalid {
+        origin: String,
+        key: String,
+        why: String,
+    },
     #[error("failed to read {path}: {source}")]
     Io {
         path: String,

@@ -133,7 +133,8 @@ impl Vehicle {
         // M_RB (Fossen 2011 eq. 3.44), inertia given about the body origin.
         let mut m_rb = Matrix6::zeros();
         let s_rg = skew(&r_g) * m;
-        m_rb.fixed_view_mut::<3, 3>(0, 0).copy_from(&(Matrix3::identity() * m));
+        m_rb.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&(Matrix3::identity() * m));
         m_rb.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-s_rg));
         m_rb.fixed_view_mut::<3, 3>(3, 0).copy_from(&s_rg);
         m_rb.fixed_view_mut::<3, 3>(3, 3)
@@ -142,9 +143,7 @@ impl Vehicle {
         let m_a = Matrix6::from_diagonal(&-Vector6::new(
             am.x_udot, am.y_vdot, am.z_wdot, am.k_pdot, am.m_qdot, am.n_rdot,
         ));
-        let m_inv = (m_rb + m_a)
-            .try_inverse()
-            .unwrap_or_else(Matrix6::identity);
+        let m_inv = (m_rb + m_a).try_inverse().unwrap_or_else(Matrix6::identity);
         let dl = &params.damping_linear;
         let dq = &params.damping_quadratic;
         let weight_n = m * rb.gravity_m_s2;
@@ -332,7 +331,13 @@ impl Vehicle {
 
         // Actuators: propellers first order, fins second order (seed 2.32–2.33) with limits.
         let max_rpm = p.max_rpm;
-        let sat = |n: f64| if p.saturation { n.clamp(-max_rpm, max_rpm) } else { n };
+        let sat = |n: f64| {
+            if p.saturation {
+                n.clamp(-max_rpm, max_rpm)
+            } else {
+                n
+            }
+        };
         let n1_dot = (sat(cmd.n1_rpm) - n1) / p.tau_s;
         let n2_dot = (sat(cmd.n2_rpm) - n2) / p.tau_s;
         let (dr_dot, dr_ddot) = self.servo(x[ix::DR], x[ix::DR_DOT], cmd.rudder_rad);
@@ -361,7 +366,11 @@ impl Vehicle {
         let s = &self.params.servo;
         let lim = self.servo_limit_rad;
         let rate_lim = self.servo_rate_rad_s;
-        let r = if reference.is_finite() { reference.clamp(-lim, lim) } else { 0.0 };
+        let r = if reference.is_finite() {
+            reference.clamp(-lim, lim)
+        } else {
+            0.0
+        };
         let mut acc = s.wn_rad_s * s.wn_rad_s * (r - delta) - 2.0 * s.zeta * s.wn_rad_s * rate;
         if (rate >= rate_lim && acc > 0.0) || (rate <= -rate_lim && acc < 0.0) {
             acc = 0.0;
@@ -406,6 +415,73 @@ pub fn wrap_angle(a: f64) -> f64 {
         w += 2.0 * pi;
     }
     w
+}
+
+/// Linearisation ẋ ≈ A(x − x0) + B(c − c0) of the truth model by central differences
+/// (for the truth-derived values that estimates are compared with).
+pub fn linearise(
+    v: &Vehicle,
+    x0: &State,
+    c0: &Command,
+) -> (
+    nalgebra::SMatrix<f64, NX, NX>,
+    nalgebra::SMatrix<f64, NX, 4>,
+) {
+    let mut a = nalgebra::SMatrix::<f64, NX, NX>::zeros();
+    let mut b = nalgebra::SMatrix::<f64, NX, 4>::zeros();
+    for j in 0..NX {
+        let d = 1e-6 * x0[j].abs().max(1.0);
+        let (mut xp, mut xm) = (*x0, *x0);
+        xp[j] += d;
+        xm[j] -= d;
+        let col = (v.derivative(&xp, c0) - v.derivative(&xm, c0)) / (2.0 * d);
+        a.set_column(j, &col);
+    }
+    for j in 0..4 {
+        let d = 1e-6;
+        let (mut cp, mut cm) = (*c0, *c0);
+        let bump = |c: &mut Command, by: f64| match j {
+            0 => c.n1_rpm += by * 1e3,
+            1 => c.n2_rpm += by * 1e3,
+            2 => c.rudder_rad += by,
+            _ => c.elevator_rad += by,
+        };
+        bump(&mut cp, d);
+        bump(&mut cm, -d);
+        let scale = if j < 2 { 1e3 } else { 1.0 };
+        let col = (v.derivative(x0, &cp) - v.derivative(x0, &cm)) / (2.0 * d * scale);
+        b.set_column(j, &col);
+    }
+    (a, b)
+}
+
+/// Straight, level trim at surge speed `u0`: the common propeller speed (RPM) for which u̇ = 0.
+pub fn trim_rpm(v: &Vehicle, u0: f64) -> Option<f64> {
+    let udot = |n: f64| {
+        let mut x = State::zeros();
+        x[ix::U] = u0;
+        x[ix::N1] = n;
+        x[ix::N2] = n;
+        let c = Command {
+            n1_rpm: n,
+            n2_rpm: n,
+            ..Command::default()
+        };
+        v.derivative(&x, &c)[ix::U]
+    };
+    let (mut lo, mut hi) = (0.0, 1e4);
+    if udot(lo) > 0.0 || udot(hi) < 0.0 {
+        return None;
+    }
+    for _ in 0..80 {
+        let mid = 0.5 * (lo + hi);
+        if udot(mid) < 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Some(0.5 * (lo + hi))
 }
 
 #[cfg(test)]

@@ -15,7 +15,11 @@ pub enum VehicleError {
     #[error("{origin}: {message}")]
     Toml { origin: String, message: String },
     #[error("{origin}: `{key}` {why}")]
-    Invalid { origin: String, key: String, why: String },
+    Invalid {
+        origin: String,
+        key: String,
+        why: String,
+    },
     #[error("failed to read {path}: {source}")]
     Io {
         path: String,

@@ -200,7 +200,10 @@ impl Params {
             return bad("rigid_body", "positions and buoyancy offset must be finite");
         }
         if !(rb.rho_kg_m3 > 100.0 && rb.rho_kg_m3 < 2000.0) {
-            return bad("rigid_body.rho_kg_m3", "water density must be between 100 and 2000 kg/m^3");
+            return bad(
+                "rigid_body.rho_kg_m3",
+                "water density must be between 100 and 2000 kg/m^3",
+            );
         }
         if !(rb.gravity_m_s2 > 0.0 && rb.gravity_m_s2 < 100.0) {
             return bad("rigid_body.gravity_m_s2", "must be positive");
@@ -215,7 +218,10 @@ impl Params {
             ("n_rdot", am.n_rdot),
         ] {
             if !(v.is_finite() && v <= 0.0) {
-                return bad(&format!("added_mass.{k}"), "must be finite and <= 0 (SNAME sign)");
+                return bad(
+                    &format!("added_mass.{k}"),
+                    "must be finite and <= 0 (SNAME sign)",
+                );
             }
         }
         let dl = &self.damping_linear;
@@ -260,7 +266,10 @@ impl Params {
             return bad("servo", "wn_rad_s must be in (0, 1000) and zeta in (0, 10)");
         }
         if !(s.rate_limit_deg_s > 0.0 && s.limit_deg > 0.0 && s.limit_deg <= 90.0) {
-            return bad("servo", "rate_limit_deg_s must be positive, limit_deg in (0, 90]");
+            return bad(
+                "servo",
+                "rate_limit_deg_s must be positive, limit_deg in (0, 90]",
+            );
         }
         for (i, f) in self.fins.iter().enumerate() {
             let ok = f.area_m2 >= 0.0
@@ -283,7 +292,7 @@ impl Params {
             return bad("current.ned_m_s", "must be finite and below 20 m/s");
         }
         let r = self.integration.rate_hz;
-        if !(r >= 20.0 && r <= 10_000.0) {
+        if !(20.0..=10_000.0).contains(&r) {
             return bad("integration.rate_hz", "must be between 20 and 10000 Hz");
         }
         Ok(())

@@ -10,8 +10,14 @@ use super::VehicleError;
 pub const BUILTIN: &[(&str, &str)] = &[
     ("nominal", include_str!("scenarios/nominal.toml")),
     ("case1-mass", include_str!("scenarios/case1-mass.toml")),
-    ("case2-mass-nosat", include_str!("scenarios/case2-mass-nosat.toml")),
-    ("case3-elevator", include_str!("scenarios/case3-elevator.toml")),
+    (
+        "case2-mass-nosat",
+        include_str!("scenarios/case2-mass-nosat.toml"),
+    ),
+    (
+        "case3-elevator",
+        include_str!("scenarios/case3-elevator.toml"),
+    ),
     ("case4-rudder", include_str!("scenarios/case4-rudder.toml")),
 ];
 
@@ -86,7 +92,11 @@ impl Scenario {
             if !(p.mass_kg.is_finite() && p.mass_kg > -1e4 && p.mass_kg < 1e5) {
                 return bad("payload.mass_kg", "must be between -1e4 and 1e5 kg");
             }
-            if !p.position_m.iter().all(|x| x.is_finite() && x.abs() < 100.0) {
+            if !p
+                .position_m
+                .iter()
+                .all(|x| x.is_finite() && x.abs() < 100.0)
+            {
                 return bad("payload.position_m", "must be finite and within 100 m");
             }
         }
@@ -104,7 +114,11 @@ impl Scenario {
         if !path.exists() {
             return Err(VehicleError::UnknownScenario {
                 name: name_or_path.to_string(),
-                valid: BUILTIN.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
+                valid: BUILTIN
+                    .iter()
+                    .map(|(n, _)| *n)
+                    .collect::<Vec<_>>()
+                    .join(", "),
             });
         }
         let text = std::fs::read_to_string(path).map_err(|e| VehicleError::Io {
@@ -136,7 +150,11 @@ impl Scenario {
             for i in 0..3 {
                 rb.cg_m[i] = (m0 * rb.cg_m[i] + pl.mass_kg * r[i]) / m1;
             }
-            let r2 = [r[1] * r[1] + r[2] * r[2], r[0] * r[0] + r[2] * r[2], r[0] * r[0] + r[1] * r[1]];
+            let r2 = [
+                r[1] * r[1] + r[2] * r[2],
+                r[0] * r[0] + r[2] * r[2],
+                r[0] * r[0] + r[1] * r[1],
+            ];
             for i in 0..3 {
                 rb.inertia_kg_m2[i] += pl.mass_kg * r2[i];
             }
@@ -188,7 +206,10 @@ mod tests {
     #[test]
     fn unknown_scenario_lists_the_valid_ones() {
         let err = Scenario::resolve("case9").unwrap_err().to_string();
-        assert!(err.contains("case1-mass") && err.contains("nominal"), "{err}");
+        assert!(
+            err.contains("case1-mass") && err.contains("nominal"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -15,6 +15,9 @@ use super::VehicleError;
 #[serde(deny_unknown_fields)]
 pub struct NoiseConfig {
     pub odom_rate_hz: f64,
+    /// Rate of the separate depth, roll, pitch and yaw topics.
+    #[serde(default = "twenty")]
+    pub attitude_depth_rate_hz: f64,
     pub actuator_feedback_rate_hz: f64,
     pub position_sigma_m: f64,
     pub depth_sigma_m: f64,
@@ -36,11 +39,16 @@ pub struct NoiseConfig {
     pub fin_quantum_deg: f64,
 }
 
+fn twenty() -> f64 {
+    20.0
+}
+
 impl NoiseConfig {
     /// The default noise of VEHICLE.md §2.
     pub fn default_noise() -> NoiseConfig {
         NoiseConfig {
             odom_rate_hz: 50.0,
+            attitude_depth_rate_hz: 20.0,
             actuator_feedback_rate_hz: 20.0,
             position_sigma_m: 0.05,
             depth_sigma_m: 0.01,
@@ -107,6 +115,7 @@ impl NoiseConfig {
         };
         for (k, r) in [
             ("odom_rate_hz", self.odom_rate_hz),
+            ("attitude_depth_rate_hz", self.attitude_depth_rate_hz),
             ("actuator_feedback_rate_hz", self.actuator_feedback_rate_hz),
         ] {
             if !(r > 0.0 && r <= 200.0) {
@@ -206,6 +215,16 @@ impl Sensors {
             x[ix::Z] + c.depth_bias_m + self.noise(c.depth_sigma_m),
             c.depth_quantum_m,
         );
+        // Sensors report float32 resolution (7 significant digits); the float64 fields of the
+        // messages carry no invented digits, which also keeps the logs compressible.
+        let f32r = |v: &mut f64| *v = *v as f32 as f64;
+        for i in 0..3 {
+            f32r(&mut m.position_ned_m[i]);
+            f32r(&mut m.attitude_rad[i]);
+            f32r(&mut m.velocity_body_m_s[i]);
+            f32r(&mut m.rate_body_rad_s[i]);
+        }
+        f32r(&mut m.depth_m);
         m
     }
 

@@ -1,0 +1,328 @@
+//! From a log to a dataset: the topic map picks each signal's field (decoding only the topics
+//! needed, through the schemas the file carries), converts units and frames to the method's,
+//! and every signal is put on one uniform grid.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use super::dataset::{self, Annotation, DataIssue, Dataset, RawSeries, ResampleRules, Signal};
+use crate::log::cdr::FieldPicker;
+use crate::log::reader::McapLog;
+use crate::log::topicmap::{self, Frame, TimeSource, TopicMap};
+use crate::log::LogError;
+
+/// The annotation topic `record` writes.
+pub const MANEUVER_TOPIC: &str = "/lolo_id/maneuver";
+
+#[derive(Debug, Clone)]
+pub struct LoadOptions {
+    pub rate_hz: f64,
+    pub map: TopicMap,
+}
+
+impl Default for LoadOptions {
+    fn default() -> Self {
+        LoadOptions {
+            rate_hz: 20.0,
+            map: TopicMap::lolo(),
+        }
+    }
+}
+
+/// What was read from the log(s) before resampling.
+#[derive(Debug, Default)]
+struct Extracted {
+    series: BTreeMap<Signal, RawSeries>,
+    /// Log times (ns) of the annotations with their fields.
+    annotations: Vec<(u64, Annotation)>,
+    metadata: BTreeMap<String, BTreeMap<String, String>>,
+    /// Signals whose topic is not in the log.
+    absent: Vec<(Signal, String)>,
+}
+
+fn extract(logs: &[McapLog], map: &TopicMap) -> Result<(Extracted, u64), LogError> {
+    let mut ex = Extracted::default();
+    let mut raw_ns: BTreeMap<Signal, (String, Vec<u64>, Vec<f64>)> = BTreeMap::new();
+    for log in logs {
+        for (name, m) in log.metadata()? {
+            ex.metadata.insert(name, m);
+        }
+        for topic in map.topics() {
+            if log.topic(&topic).is_none() {
+                continue;
+            }
+            let schema = log.schema(&topic)?;
+            let fields = map.fields_of(&topic);
+            let refs: Vec<&str> = fields.iter().map(|s| s.as_str()).collect();
+            let picker = FieldPicker::new(&schema, &refs).map_err(|e| LogError::Topic {
+                path: log.path().display().to_string(),
+                topic: topic.clone(),
+                source: Box::new(e),
+            })?;
+            // Which slot feeds which signal (and how).
+            let sinks: Vec<(Signal, &topicmap::SignalSource, Vec<usize>)> = map
+                .signals
+                .iter()
+                .filter(|(_, s)| s.topic == topic)
+                .filter_map(|(name, s)| {
+                    let sig = Signal::from_name(name)?;
+                    let slots = if s.unit == "quaternion" {
+                        ["x", "y", "z", "w"]
+                            .iter()
+                            .filter_map(|c| {
+                                fields.iter().position(|f| *f == format!("{}.{c}", s.field))
+                            })
+                            .collect()
+                    } else {
+                        fields
+                            .iter()
+                            .position(|f| *f == s.field)
+                            .into_iter()
+                            .collect()
+                    };
+                    Some((sig, s, slots))
+                })
+                .collect();
+            let stamp_slots = (
+                fields.iter().position(|f| f == "header.stamp.sec"),
+                fields.iter().position(|f| f == "header.stamp.nanosec"),
+            );
+            let mut out = vec![f64::NAN; fields.len()];
+            for msg in log.raw_messages(Some(&[topic.as_str()])) {
+                let msg = msg?;
+                picker
+                    .pick(&msg.data, &mut out)
+                    .map_err(|e| LogError::Message {
+                        path: log.path().display().to_string(),
+                        topic: topic.clone(),
+                        log_time: msg.log_time,
+                        source: Box::new(e),
+                    })?;
+                let t = match (map.time_source, stamp_slots) {
+                    (TimeSource::Header, (Some(s), Some(n))) if out[s] >= 0.0 => {
+                        (out[s] as u64) * 1_000_000_000 + out[n] as u64
+                    }
+                    _ => msg.log_time,
+                };
+                for (sig, src, slots) in &sinks {
+                    let frame = src.frame.unwrap_or(map.frame_convention);
+                    let name = sig.name();
+                    let mut v = if src.unit == "quaternion" {
+                        if slots.len() != 4 {
+                            continue;
+                        }
+                        let (mut x, mut y, mut z, mut w) =
+                            (out[slots[0]], out[slots[1]], out[slots[2]], out[slots[3]]);
+                        if frame == Frame::EnuFlu {
+                            (x, y, z, w) = topicmap::quaternion_enu_flu_to_ned_frd(x, y, z, w);
+                        }
+                        let (phi, theta, psi) = topicmap::euler_from_quaternion(x, y, z, w);
+                        match name {
+                            "phi" => phi,
+                            "theta" => theta,
+                            _ => psi,
+                        }
+                    } else {
+                        let Some(&slot) = slots.first() else { continue };
+                        let v = topicmap::to_si(out[slot], &src.unit);
+                        if name == "x" || name == "y" {
+                            v
+                        } else {
+                            topicmap::to_ned_frd(name, frame, v)
+                        }
+                    };
+                    if let Some(k) = src.scale {
+                        v *= k;
+                    }
+                    let e = raw_ns
+                        .entry(*sig)
+                        .or_insert_with(|| (topic.clone(), vec![], vec![]));
+                    e.1.push(t);
+                    e.2.push(v);
+                }
+            }
+        }
+        if log.topic(MANEUVER_TOPIC).is_some() {
+            for m in log.messages(Some(&[MANEUVER_TOPIC])) {
+                let m = m?;
+                let g = |f: &str| m.value.get(f);
+                let s = |f: &str| g(f).and_then(|v| v.as_str()).unwrap_or("").to_string();
+                ex.annotations.push((
+                    m.log_time,
+                    Annotation {
+                        t_s: 0.0,
+                        event: g("event").and_then(|v| v.as_u64()).unwrap_or(255) as u8,
+                        kind: s("kind"),
+                        index: g("index").and_then(|v| v.as_u64()).unwrap_or(0) as u32,
+                        name: s("name"),
+                        settings: s("settings"),
+                        detail: s("detail"),
+                    },
+                ));
+            }
+        }
+    }
+    // ENU/FLU positions: x_NED = y_ENU, y_NED = x_ENU.
+    let enu_xy = |name: &str| {
+        map.signals
+            .get(name)
+            .is_some_and(|s| s.frame.unwrap_or(map.frame_convention) == Frame::EnuFlu)
+    };
+    if enu_xy("x") && enu_xy("y") {
+        if let (Some(x), Some(y)) = (raw_ns.remove(&Signal::X), raw_ns.remove(&Signal::Y)) {
+            raw_ns.insert(Signal::X, y);
+            raw_ns.insert(Signal::Y, x);
+        }
+    }
+    for (name, src) in &map.signals {
+        if let Some(sig) = Signal::from_name(name) {
+            if !raw_ns.contains_key(&sig) {
+                ex.absent.push((sig, src.topic.clone()));
+            }
+        }
+    }
+    let t0 = raw_ns
+        .values()
+        .filter_map(|(_, t, _)| t.iter().min().copied())
+        .min()
+        .unwrap_or(0);
+    for (sig, (topic, t, v)) in raw_ns {
+        ex.series.insert(
+            sig,
+            RawSeries {
+                topic,
+                t_s: t
+                    .iter()
+                    .map(|t| (*t as i128 - t0 as i128) as f64 * 1e-9)
+                    .collect(),
+                values: v,
+            },
+        );
+    }
+    for (t, a) in ex.annotations.iter_mut() {
+        a.t_s = (*t as i128 - t0 as i128) as f64 * 1e-9;
+    }
+    ex.annotations.sort_by_key(|a| a.0);
+    Ok((ex, t0))
+}
+
+/// Reads one log, or several parts of one (a split bag), and builds the dataset.
+pub fn load(paths: &[PathBuf], opts: &LoadOptions) -> anyhow::Result<Dataset> {
+    if !(opts.rate_hz > 0.0 && opts.rate_hz <= 1000.0) {
+        anyhow::bail!(
+            "the dataset rate must be in (0, 1000] Hz, not {}",
+            opts.rate_hz
+        );
+    }
+    let logs = paths
+        .iter()
+        .map(McapLog::open)
+        .collect::<Result<Vec<_>, _>>()?;
+    let (ex, t0) = extract(&logs, &opts.map)?;
+    let source = paths
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect::<Vec<_>>()
+        .join(", ");
+    Ok(build(ex, t0, source, opts.rate_hz))
+}
+
+fn build(ex: Extracted, t0: u64, source: String, rate_hz: f64) -> Dataset {
+    let mut issues: Vec<DataIssue> = Vec::new();
+    let mut warnings = Vec::new();
+    let end = ex
+        .series
+        .values()
+        .filter_map(|s| {
+            s.t_s
+                .iter()
+                .cloned()
+                .fold(None, |m: Option<f64>, t| Some(m.map_or(t, |m| m.max(t))))
+        })
+        .fold(0.0, f64::max);
+    let len = ((end * rate_hz).floor() as usize + 1).min(50_000_000);
+    let mut signals = BTreeMap::new();
+    for (sig, raw) in &ex.series {
+        let mut s = dataset::clean(raw, &mut issues);
+        if matches!(sig, Signal::Psi | Signal::Phi) {
+            dataset::unwrap(&mut s.values);
+        }
+        let v = dataset::resample(
+            &s,
+            rate_hz,
+            len,
+            sig.is_command(),
+            ResampleRules::default(),
+            &mut issues,
+        );
+        signals.insert(*sig, v);
+    }
+    // A missing feedback falls back to its command, said aloud.
+    for cmd in [
+        Signal::N1Cmd,
+        Signal::N2Cmd,
+        Signal::RudderCmd,
+        Signal::ElevatorCmd,
+    ] {
+        let Some(fb) = cmd.feedback_of() else {
+            continue;
+        };
+        if !signals.contains_key(&fb) {
+            if let Some(c) = signals.get(&cmd).cloned() {
+                warnings.push(format!(
+                    "no `{}` feedback in the log: its command `{}` stands in for it (actuator dynamics not identified)",
+                    fb.name(),
+                    cmd.name()
+                ));
+                signals.insert(fb, c);
+            }
+        }
+    }
+    for (sig, topic) in &ex.absent {
+        if !signals.contains_key(sig) {
+            warnings.push(format!(
+                "signal `{}`: topic {topic} is not in the log",
+                sig.name()
+            ));
+        }
+    }
+    Dataset {
+        source,
+        rate_hz,
+        t0_ns: t0,
+        len,
+        signals,
+        annotations: ex.annotations.into_iter().map(|(_, a)| a).collect(),
+        metadata: ex.metadata,
+        issues,
+        warnings,
+    }
+}
+
+/// SHA-256 of the log files, for provenance.
+pub fn log_hash(paths: &[PathBuf]) -> std::io::Result<String> {
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
+    for p in paths {
+        h.update(std::fs::read(p)?);
+    }
+    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// Expands a folder (a split bag) into its .mcap files, sorted.
+pub fn expand_paths(inputs: &[PathBuf]) -> std::io::Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for p in inputs {
+        if Path::new(p).is_dir() {
+            let mut files: Vec<PathBuf> = std::fs::read_dir(p)?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| f.extension().is_some_and(|e| e == "mcap"))
+                .collect();
+            files.sort();
+            out.extend(files);
+        } else {
+            out.push(p.clone());
+        }
+    }
+    Ok(out)
+}

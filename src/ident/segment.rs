@@ -1,0 +1,318 @@
+//! Segmentation: cutting a dataset into maneuvers, from the log's annotations or, where it has
+//! none, from the data alone (which input is excited, which are held).
+
+use serde::{Deserialize, Serialize};
+
+use super::dataset::{Dataset, Signal};
+use super::IdentError;
+use crate::sim::ManeuverKind;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Segment {
+    pub index: usize,
+    pub kind: ManeuverKind,
+    pub name: String,
+    /// Start and end, s from the dataset's t0.
+    pub start_s: f64,
+    pub end_s: f64,
+    /// Mean surge speed, m/s.
+    pub operating_speed_m_s: f64,
+    /// Standard deviation of the excited input, in its unit (RPM, or deg for fins).
+    pub excitation_level: f64,
+    pub excitation_unit: String,
+    /// `annotation` or `detected`.
+    pub source: String,
+}
+
+impl Segment {
+    pub fn duration_s(&self) -> f64 {
+        self.end_s - self.start_s
+    }
+}
+
+/// The segments file: what `segment` writes and `--segments` reads back.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Segments {
+    pub source: String,
+    pub segments: Vec<Segment>,
+}
+
+/// The excited input of a kind, as a series over the dataset (RPM or rad).
+fn excited_input(ds: &Dataset, kind: ManeuverKind) -> Option<Vec<f64>> {
+    let g = |s| ds.get(s);
+    match kind {
+        ManeuverKind::Speed => {
+            let (a, b) = (g(Signal::N1Cmd)?, g(Signal::N2Cmd)?);
+            Some(a.iter().zip(b).map(|(a, b)| 0.5 * (a + b)).collect())
+        }
+        ManeuverKind::Differential => {
+            let (a, b) = (g(Signal::N1Cmd)?, g(Signal::N2Cmd)?);
+            Some(a.iter().zip(b).map(|(a, b)| 0.5 * (a - b)).collect())
+        }
+        ManeuverKind::Pitch => g(Signal::ElevatorCmd).map(|v| v.to_vec()),
+        ManeuverKind::Yaw => g(Signal::RudderCmd).map(|v| v.to_vec()),
+        ManeuverKind::Hold => None,
+    }
+}
+
+fn mean_std(v: &[f64]) -> (f64, f64) {
+    let f: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    if f.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let m = f.iter().sum::<f64>() / f.len() as f64;
+    let s = (f.iter().map(|x| (x - m).powi(2)).sum::<f64>() / f.len() as f64).sqrt();
+    (m, s)
+}
+
+fn describe(ds: &Dataset, kind: ManeuverKind, start_s: f64, end_s: f64) -> (f64, f64, String) {
+    let (a, b) = (ds.index(start_s), ds.index(end_s));
+    let speed = ds
+        .get(Signal::U)
+        .map(|u| mean_std(&u[a..b.max(a)]).0)
+        .unwrap_or(f64::NAN);
+    let (level, unit) = match excited_input(ds, kind) {
+        Some(x) => {
+            let s = mean_std(&x[a..b.max(a)]).1;
+            match kind {
+                ManeuverKind::Pitch | ManeuverKind::Yaw => (s.to_degrees(), "deg"),
+                _ => (s, "RPM"),
+            }
+        }
+        None => (0.0, ""),
+    };
+    (speed, level, unit.to_string())
+}
+
+fn parse_kind(s: &str) -> Option<ManeuverKind> {
+    match s {
+        "hold" => Some(ManeuverKind::Hold),
+        "speed" => Some(ManeuverKind::Speed),
+        "pitch" => Some(ManeuverKind::Pitch),
+        "yaw" => Some(ManeuverKind::Yaw),
+        "differential" => Some(ManeuverKind::Differential),
+        _ => None,
+    }
+}
+
+/// Segments from the /lolo_id/maneuver annotations (start/end pairs), split where a signal has
+/// a gap. Hold maneuvers are kept (they hold trim information) but estimate does not fit to them.
+pub fn from_annotations(ds: &Dataset) -> Vec<Segment> {
+    let mut out = Vec::new();
+    let mut open: Option<&super::dataset::Annotation> = None;
+    for a in &ds.annotations {
+        match a.event {
+            0 => open = Some(a),
+            1 => {
+                if let Some(s) = open.take() {
+                    if s.index == a.index {
+                        if let Some(kind) = parse_kind(&s.kind) {
+                            push_split(ds, &mut out, kind, &s.name, s.t_s, a.t_s, "annotation");
+                        }
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+    out
+}
+
+/// Signals a model needs: a gap in any of them splits a segment.
+const CORE: [Signal; 6] = [
+    Signal::N1Cmd,
+    Signal::N2Cmd,
+    Signal::RudderCmd,
+    Signal::ElevatorCmd,
+    Signal::U,
+    Signal::Theta,
+];
+
+fn push_split(
+    ds: &Dataset,
+    out: &mut Vec<Segment>,
+    kind: ManeuverKind,
+    name: &str,
+    t0: f64,
+    t1: f64,
+    source: &str,
+) {
+    let (a, b) = (ds.index(t0), ds.index(t1));
+    let valid = |k: usize| {
+        CORE.iter()
+            .all(|s| ds.get(*s).is_none_or(|v| v[k].is_finite()))
+    };
+    let mut k = a;
+    let mut part = 0;
+    while k < b {
+        while k < b && !valid(k) {
+            k += 1;
+        }
+        let s = k;
+        while k < b && valid(k) {
+            k += 1;
+        }
+        if k > s + 1 {
+            let (start_s, end_s) = (ds.t(s), ds.t(k - 1));
+            let (speed, level, unit) = describe(ds, kind, start_s, end_s);
+            let name = if part == 0 && s == a && k == b {
+                name.to_string()
+            } else {
+                format!("{name} (part {})", part + 1)
+            };
+            part += 1;
+            out.push(Segment {
+                index: out.len(),
+                kind,
+                name,
+                start_s,
+                end_s,
+                operating_speed_m_s: speed,
+                excitation_level: level,
+                excitation_unit: unit,
+                source: source.to_string(),
+            });
+        }
+    }
+}
+
+/// Thresholds of the detector: an input is excited in a window when it jumps by more than
+/// `jump` at least `min_jumps` times, or varies by more than `std`.
+#[derive(Debug, Clone, Copy)]
+struct Excitation {
+    jump: f64,
+    std: f64,
+}
+
+const WINDOW_S: f64 = 10.0;
+const MIN_SEGMENT_S: f64 = 20.0;
+
+/// Detection from the data alone: in 10 s windows, which input jumps like an excitation
+/// signal (random telegraph steps) while the others are held; consecutive windows of one kind
+/// merge into a maneuver, trimmed to its first and last excitation step.
+pub fn detect(ds: &Dataset) -> Result<Vec<Segment>, IdentError> {
+    let kinds = [
+        (
+            ManeuverKind::Speed,
+            Excitation {
+                jump: 40.0,
+                std: 60.0,
+            },
+        ),
+        (
+            ManeuverKind::Differential,
+            Excitation {
+                jump: 40.0,
+                std: 60.0,
+            },
+        ),
+        (
+            ManeuverKind::Pitch,
+            Excitation {
+                jump: 1.5f64.to_radians(),
+                std: 3f64.to_radians(),
+            },
+        ),
+        (
+            ManeuverKind::Yaw,
+            Excitation {
+                jump: 1.5f64.to_radians(),
+                std: 3f64.to_radians(),
+            },
+        ),
+    ];
+    let inputs: Vec<(ManeuverKind, Excitation, Vec<f64>)> = kinds
+        .iter()
+        .filter_map(|(k, e)| excited_input(ds, *k).map(|x| (*k, *e, x)))
+        .collect();
+    if inputs.is_empty() {
+        return Err(IdentError::MissingSignal {
+            signal: "n1_cmd/n2_cmd/rudder_cmd/elevator_cmd".into(),
+            why: "no actuator command is in the log: nothing tells which maneuver was flown".into(),
+        });
+    }
+    let w = ((WINDOW_S * ds.rate_hz) as usize).max(2);
+    let n_windows = ds.len / w;
+    // Label per window: the kind whose input is most excited relative to its threshold.
+    let mut labels: Vec<Option<ManeuverKind>> = Vec::with_capacity(n_windows);
+    for i in 0..n_windows {
+        let (a, b) = (i * w, (i + 1) * w);
+        let mut best: Option<(f64, ManeuverKind)> = None;
+        for (kind, e, x) in &inputs {
+            let seg = &x[a..b];
+            let jumps = seg
+                .windows(2)
+                .filter(|p| (p[1] - p[0]).abs() > e.jump)
+                .count();
+            let (_, sd) = mean_std(seg);
+            let score = (sd / e.std).max(if jumps >= 1 { jumps as f64 / 2.0 } else { 0.0 });
+            if score >= 1.0 && best.is_none_or(|(s, _)| score > s) {
+                best = Some((score, *kind));
+            }
+        }
+        labels.push(best.map(|b| b.1));
+    }
+    // Merge runs of one label (a single window of another label inside a run does not break it).
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < labels.len() {
+        let Some(kind) = labels[i] else {
+            i += 1;
+            continue;
+        };
+        let s = i;
+        let mut e = i;
+        let mut j = i + 1;
+        while j < labels.len() {
+            if labels[j] == Some(kind) {
+                e = j;
+                j += 1;
+            } else if j + 1 < labels.len() && labels[j + 1] == Some(kind) && labels[j].is_none() {
+                j += 1;
+            } else {
+                break;
+            }
+        }
+        i = e + 1;
+        // Trim to the first and last excitation step inside the run (and one window around it).
+        let x = &inputs.iter().find(|(k, _, _)| *k == kind).map(|v| &v.2);
+        let ex = kinds.iter().find(|(k, _)| *k == kind).map(|v| v.1);
+        let (mut a, mut b) = (s.saturating_sub(1) * w, ((e + 2) * w).min(ds.len));
+        if let (Some(x), Some(ex)) = (x, ex) {
+            let steps: Vec<usize> = (a + 1..b)
+                .filter(|&k| (x[k] - x[k - 1]).abs() > ex.jump)
+                .collect();
+            if let (Some(&f), Some(&l)) = (steps.first(), steps.last()) {
+                a = f;
+                b = l;
+            }
+        }
+        let (t0, t1) = (ds.t(a), ds.t(b));
+        if t1 - t0 >= MIN_SEGMENT_S {
+            push_split(
+                ds,
+                &mut out,
+                kind,
+                &format!("{} (detected)", kind.as_str()),
+                t0,
+                t1,
+                "detected",
+            );
+        }
+    }
+    Ok(out)
+}
+
+/// Annotations when the log has them, detection otherwise.
+pub fn segment(ds: &Dataset) -> Result<Segments, IdentError> {
+    let from_log = from_annotations(ds);
+    let segments = if from_log.is_empty() {
+        detect(ds)?
+    } else {
+        from_log
+    };
+    Ok(Segments {
+        source: ds.source.clone(),
+        segments,
+    })
+}

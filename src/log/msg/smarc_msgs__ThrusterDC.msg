@@ -1,0 +1,2 @@
+# Thruster duty cycle.
+float32 dc

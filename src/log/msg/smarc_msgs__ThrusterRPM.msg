@@ -1,0 +1,2 @@
+# Thruster speed, as commanded or measured.
+int32 rpm

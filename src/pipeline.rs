@@ -1,0 +1,114 @@
+//! The stages chained: log → dataset → segments → models, each also on its own, each writing
+//! plain files that the next can read back.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+
+use crate::ident::estimate::{estimate, EstimateOptions};
+use crate::ident::load::{expand_paths, load, log_hash, LoadOptions};
+use crate::ident::segment::{self, Segments};
+use crate::ident::{Dataset, Models};
+use crate::log::topicmap::TopicMap;
+
+/// Options shared by the stages that read a log.
+#[derive(Debug, Clone, Default)]
+pub struct Input {
+    pub logs: Vec<PathBuf>,
+    pub map: Option<PathBuf>,
+    pub rate_hz: Option<f64>,
+}
+
+impl Input {
+    pub fn paths(&self) -> anyhow::Result<Vec<PathBuf>> {
+        let paths = expand_paths(&self.logs).context("listing the log folder")?;
+        if paths.is_empty() {
+            anyhow::bail!("no .mcap file given (or the folder holds none)");
+        }
+        for p in &paths {
+            if !p.exists() {
+                anyhow::bail!("{}: no such file", p.display());
+            }
+        }
+        Ok(paths)
+    }
+
+    pub fn dataset(&self) -> anyhow::Result<Dataset> {
+        let map = match &self.map {
+            Some(p) => TopicMap::load(p)?,
+            None => TopicMap::lolo(),
+        };
+        let opts = LoadOptions {
+            rate_hz: self.rate_hz.unwrap_or(20.0),
+            map,
+        };
+        let ds = load(&self.paths()?, &opts)?;
+        if ds.signals.is_empty() {
+            anyhow::bail!(
+                "{}: none of the topics of the map `{}` is in the log; give a topic map with --map (see docs/guide/estimate.md)",
+                ds.source,
+                opts.map.name
+            );
+        }
+        Ok(ds)
+    }
+}
+
+/// Reads a segments file written by `segment` (possibly edited by hand) and checks it against
+/// the dataset.
+pub fn read_segments(path: &Path, ds: &Dataset) -> anyhow::Result<Segments> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let segs: Segments = serde_json::from_str(&text).with_context(|| {
+        format!(
+            "{}: not a segments file (as `lolo-id segment` writes)",
+            path.display()
+        )
+    })?;
+    let end = ds.t(ds.len.saturating_sub(1));
+    for s in &segs.segments {
+        if !(s.start_s.is_finite() && s.end_s.is_finite() && s.start_s < s.end_s) {
+            anyhow::bail!(
+                "{}: segment {}: start_s must be before end_s",
+                path.display(),
+                s.index
+            );
+        }
+        if s.start_s < 0.0 || s.end_s > end + 1.0 {
+            anyhow::bail!(
+                "{}: segment {} ({:.1}–{:.1} s) lies outside the log (0–{end:.1} s)",
+                path.display(),
+                s.index,
+                s.start_s,
+                s.end_s
+            );
+        }
+    }
+    Ok(segs)
+}
+
+pub fn segments(ds: &Dataset, file: Option<&Path>) -> anyhow::Result<Segments> {
+    match file {
+        Some(f) => read_segments(f, ds),
+        None => Ok(segment::segment(ds)?),
+    }
+}
+
+/// Segment and estimate.
+pub fn estimate_models(
+    input: &Input,
+    segments_file: Option<&Path>,
+) -> anyhow::Result<(Dataset, Segments, Models)> {
+    let ds = input.dataset()?;
+    let segs = segments(&ds, segments_file)?;
+    if segs.segments.is_empty() {
+        anyhow::bail!(
+            "{}: no maneuver found (no /lolo_id/maneuver annotations, and no input is excited like an excitation signal); \
+             record the maneuvers of `lolo-id plan` or give the segments with --segments",
+            ds.source
+        );
+    }
+    let hash = log_hash(&input.paths()?).context("hashing the log")?;
+    let models = estimate(&ds, &segs, &hash, &EstimateOptions::default());
+    Ok((ds, segs, models))
+}

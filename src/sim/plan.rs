@@ -1,0 +1,289 @@
+//! Maneuver plans (METHOD.md §2): what the vehicle does, maneuver by maneuver, as data.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+use super::signal::Excitation;
+use super::SimError;
+
+/// The plans shipped with lolo-id: (name, TOML).
+pub const BUILTIN: &[(&str, &str)] = &[
+    ("autotune", include_str!("plans/autotune.toml")),
+    ("quick", include_str!("plans/quick.toml")),
+    ("long", include_str!("plans/long.toml")),
+];
+
+/// Which input a maneuver excites (METHOD.md §2's table).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Hash)]
+#[serde(rename_all = "lowercase")]
+pub enum ManeuverKind {
+    /// Nothing excited: trim, transitions.
+    Hold,
+    /// n1 = n2 excited (RPM); depth and heading held.
+    Speed,
+    /// δe excited (deg), open loop; heading held; guarded by depth band and pitch limit.
+    Pitch,
+    /// δr excited (deg); depth held; guarded by the roll limit.
+    Yaw,
+    /// n1 − n2 excited (Δn RPM, n1 = n0 + Δn, n2 = n0 − Δn); δr = 0; depth held.
+    Differential,
+}
+
+impl ManeuverKind {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            ManeuverKind::Hold => "hold",
+            ManeuverKind::Speed => "speed",
+            ManeuverKind::Pitch => "pitch",
+            ManeuverKind::Yaw => "yaw",
+            ManeuverKind::Differential => "differential",
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Maneuver {
+    pub kind: ManeuverKind,
+    #[serde(default)]
+    pub name: String,
+    /// Length of the excitation, s (annotated as the maneuver).
+    pub duration_s: f64,
+    /// Time before the excitation during which the held values settle, s (not annotated).
+    #[serde(default)]
+    pub settle_s: f64,
+    /// Common propeller speed held during the maneuver (n0 for differential), RPM.
+    #[serde(default)]
+    pub rpm: Option<f64>,
+    /// Depth to hold, m; default: the depth at the maneuver's start.
+    #[serde(default)]
+    pub depth_m: Option<f64>,
+    /// Heading to hold, deg; default: the heading at the maneuver's start.
+    #[serde(default)]
+    pub heading_deg: Option<f64>,
+    #[serde(default)]
+    pub excitation: Option<Excitation>,
+}
+
+/// Envelope guards: when one trips the excitation is mirrored (pitch) or paused (others),
+/// and the log says so.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Guards {
+    pub depth_min_m: f64,
+    pub depth_max_m: f64,
+    pub pitch_limit_deg: f64,
+    pub roll_limit_deg: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Initial {
+    pub depth_m: f64,
+    pub rpm: f64,
+    /// Initial surge speed, m/s (a vehicle already under way).
+    pub speed_m_s: f64,
+    #[serde(default)]
+    pub heading_deg: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Plan {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    /// Controller (command) rate, Hz.
+    #[serde(default = "default_rate")]
+    pub control_rate_hz: f64,
+    pub initial: Initial,
+    pub guards: Guards,
+    pub maneuvers: Vec<Maneuver>,
+}
+
+fn default_rate() -> f64 {
+    20.0
+}
+
+impl Plan {
+    pub fn from_toml(text: &str, origin: &str) -> Result<Plan, SimError> {
+        let plan: Plan = toml::from_str(text).map_err(|e| SimError::Toml {
+            origin: origin.into(),
+            message: e.to_string().trim_end().into(),
+        })?;
+        plan.validate(origin)?;
+        Ok(plan)
+    }
+
+    /// A built-in plan by name, or a plan file by path.
+    pub fn resolve(name_or_path: &str) -> Result<Plan, SimError> {
+        if let Some((_, text)) = BUILTIN.iter().find(|(n, _)| *n == name_or_path) {
+            return Plan::from_toml(text, &format!("plan {name_or_path}"));
+        }
+        let path = Path::new(name_or_path);
+        if !path.exists() {
+            return Err(SimError::UnknownPlan {
+                name: name_or_path.into(),
+                valid: BUILTIN
+                    .iter()
+                    .map(|(n, _)| *n)
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            });
+        }
+        let text = std::fs::read_to_string(path).map_err(|e| SimError::Io {
+            path: path.display().to_string(),
+            source: e,
+        })?;
+        Plan::from_toml(&text, &path.display().to_string())
+    }
+
+    /// The TOML text of the plan (for the log's metadata).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+
+    /// Total simulated time, s.
+    pub fn duration_s(&self) -> f64 {
+        self.maneuvers
+            .iter()
+            .map(|m| m.settle_s + m.duration_s)
+            .sum()
+    }
+
+    fn validate(&self, origin: &str) -> Result<(), SimError> {
+        let bad = |key: String, why: String| {
+            Err(SimError::Invalid {
+                origin: origin.into(),
+                key,
+                why,
+            })
+        };
+        if !(1.0..=200.0).contains(&self.control_rate_hz) {
+            return bad("control_rate_hz".into(), "must be in [1, 200] Hz".into());
+        }
+        let g = &self.guards;
+        if !(g.depth_min_m.is_finite()
+            && g.depth_max_m.is_finite()
+            && g.depth_min_m < g.depth_max_m)
+        {
+            return bad("guards".into(), "needs depth_min_m < depth_max_m".into());
+        }
+        if !(g.pitch_limit_deg > 0.0
+            && g.pitch_limit_deg < 90.0
+            && g.roll_limit_deg > 0.0
+            && g.roll_limit_deg < 90.0)
+        {
+            return bad(
+                "guards".into(),
+                "pitch and roll limits must be in (0, 90) deg".into(),
+            );
+        }
+        let i = &self.initial;
+        if ![i.depth_m, i.rpm, i.speed_m_s, i.heading_deg]
+            .iter()
+            .all(|v| v.is_finite())
+            || i.rpm.abs() > 1e5
+            || i.speed_m_s.abs() > 10.0
+        {
+            return bad(
+                "initial".into(),
+                "values must be finite, |rpm| <= 1e5, |speed| <= 10 m/s".into(),
+            );
+        }
+        if self.maneuvers.is_empty() {
+            return bad("maneuvers".into(), "the plan has no maneuver".into());
+        }
+        if self.duration_s() > 48.0 * 3600.0 {
+            return bad(
+                "maneuvers".into(),
+                "more than 48 h of simulated time".into(),
+            );
+        }
+        for (k, m) in self.maneuvers.iter().enumerate() {
+            let key = format!("maneuvers[{k}] ({})", m.kind.as_str());
+            if !(m.duration_s > 0.0
+                && m.duration_s.is_finite()
+                && m.settle_s >= 0.0
+                && m.settle_s.is_finite())
+            {
+                return bad(key, "needs duration_s > 0 and settle_s >= 0".into());
+            }
+            let finite_opt = |o: Option<f64>| o.is_none_or(|v| v.is_finite());
+            if !finite_opt(m.rpm) || !finite_opt(m.depth_m) || !finite_opt(m.heading_deg) {
+                return bad(key, "rpm, depth_m and heading_deg must be finite".into());
+            }
+            if m.rpm.is_some_and(|r| r.abs() > 1e5) {
+                return bad(key, "|rpm| must be at most 1e5".into());
+            }
+            match (&m.excitation, m.kind) {
+                (None, ManeuverKind::Hold) => {}
+                (None, _) => return bad(key, "needs an [excitation]".into()),
+                (Some(e), _) => {
+                    if let Err(why) = e.validate() {
+                        return bad(format!("{key}.excitation"), why);
+                    }
+                    if matches!(m.kind, ManeuverKind::Pitch | ManeuverKind::Yaw)
+                        && e.max_abs() > 90.0
+                    {
+                        return bad(
+                            format!("{key}.excitation"),
+                            "fin amplitudes are in degrees and must stay within ±90".into(),
+                        );
+                    }
+                    if e.max_abs() > 1e5 {
+                        return bad(format!("{key}.excitation"), "amplitude beyond 1e5".into());
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn builtin_plans_parse_and_autotune_is_long_enough() {
+        for (name, _) in BUILTIN {
+            Plan::resolve(name).unwrap();
+        }
+        let p = Plan::resolve("autotune").unwrap();
+        assert!(p.duration_s() >= 15.0 * 60.0, "{} s", p.duration_s());
+        for kind in [
+            ManeuverKind::Speed,
+            ManeuverKind::Pitch,
+            ManeuverKind::Yaw,
+            ManeuverKind::Differential,
+        ] {
+            assert!(
+                p.maneuvers.iter().any(|m| m.kind == kind),
+                "{kind:?} missing"
+            );
+        }
+        // Differential drive down to standstill.
+        assert!(p
+            .maneuvers
+            .iter()
+            .any(|m| m.kind == ManeuverKind::Differential && m.rpm == Some(0.0)));
+    }
+
+    #[test]
+    fn unknown_plan_lists_the_valid_ones() {
+        let err = Plan::resolve("autotun").unwrap_err().to_string();
+        assert!(err.contains("autotune") && err.contains("quick"), "{err}");
+    }
+
+    #[test]
+    fn bad_excitation_names_its_place() {
+        let text =
+            include_str!("plans/quick.toml").replacen("p_switch = 0.02", "p_switch = 2.0", 1);
+        let err = Plan::from_toml(&text, "q.toml").unwrap_err().to_string();
+        assert!(
+            err.contains("maneuvers[") && err.contains("p_switch"),
+            "{err}"
+        );
+    }
+}
