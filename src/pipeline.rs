@@ -99,16 +99,27 @@ pub fn estimate_models(
     input: &Input,
     segments_file: Option<&Path>,
 ) -> anyhow::Result<(Dataset, Segments, Models)> {
+    let t = std::time::Instant::now();
+    let timing = std::env::var_os("LOLO_ID_TIMING").is_some();
     let ds = input.dataset()?;
+    if timing {
+        eprintln!("timing: dataset {:.3} s", t.elapsed().as_secs_f64());
+    }
     let segs = segments(&ds, segments_file)?;
     if segs.segments.is_empty() {
         anyhow::bail!(
             "{}: no maneuver found (no /lolo_id/maneuver annotations, and no input is excited like an excitation signal); \
-             record the maneuvers of `lolo-id plan` or give the segments with --segments",
+             record the maneuvers of the autotune plan or give the segments with --segments",
             ds.source
         );
     }
     let hash = log_hash(&input.paths()?).context("hashing the log")?;
+    if timing {
+        eprintln!("timing: segments + hash {:.3} s", t.elapsed().as_secs_f64());
+    }
     let models = estimate(&ds, &segs, &hash, &EstimateOptions::default());
+    if timing {
+        eprintln!("timing: estimate {:.3} s", t.elapsed().as_secs_f64());
+    }
     Ok((ds, segs, models))
 }

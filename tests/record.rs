@@ -117,14 +117,18 @@ fn every_message_decodes_to_what_was_written() {
     want.sort();
     assert_eq!(found, want);
     // Every message of every topic decodes through the schema-driven path.
-    let n = log.messages(None).map(|m| m.unwrap()).count();
+    let mut n = 0;
+    for m in log.messages(None) {
+        m.unwrap();
+        n += 1;
+    }
     assert!(n > 50_000, "{n} messages");
 
     // Commands: int32 RPM and float32 angles, exactly as handed over.
     let n1 = series(&log, "/lolo/core/thruster1_cmd", "rpm");
     let de = series(&log, "/lolo/core/elevator_cmd", "data");
     assert_eq!(n1.len(), kept.commands.len());
-    for ((t, v), (tk, n1k, _, _, dek)) in n1.iter().zip(&kept.commands) {
+    for ((t, v), (tk, n1k, _, _, _)) in n1.iter().zip(&kept.commands) {
         assert_eq!((*t, *v), (*tk, *n1k));
     }
     for ((_, v), (_, _, _, _, dek)) in de.iter().zip(&kept.commands) {

@@ -204,6 +204,28 @@ fn params_of(st: &dyn Structure, e: &Estimate) -> Vec<Param> {
         .collect()
 }
 
+/// The least excitation a maneuver must have to be used: σ of its excited input.
+fn weak_excitation(s: &Segment) -> Option<String> {
+    let (what, min, unit) = match s.kind {
+        ManeuverKind::Speed => ("the propeller speed", 30.0, "RPM"),
+        ManeuverKind::Differential => ("the differential propeller speed", 30.0, "RPM"),
+        ManeuverKind::Pitch => ("the elevator", 1.0, "°"),
+        ManeuverKind::Yaw => ("the rudder", 1.0, "°"),
+        ManeuverKind::Hold => return None,
+    };
+    (!(s.excitation_level >= min)).then(|| {
+        format!(
+            "{} maneuver {} ({:.0}–{:.0} s): {what} barely varies (σ = {:.1} {unit}, at least {min} {unit} needed); \
+             re-run it with a larger RTS amplitude",
+            s.kind.as_str(),
+            s.index,
+            s.start_s,
+            s.end_s,
+            s.excitation_level,
+        )
+    })
+}
+
 /// Estimates one structure on its segments, with cross-validation.
 fn estimate_structure(
     ds: &Dataset,
@@ -211,6 +233,19 @@ fn estimate_structure(
     segs: &[&Segment],
     opts: &EstimateOptions,
 ) -> ModelEstimate {
+    let mut weak = Vec::new();
+    let segs: Vec<&Segment> = segs
+        .iter()
+        .copied()
+        .filter(|s| match weak_excitation(s) {
+            Some(why) => {
+                weak.push(why);
+                false
+            }
+            None => true,
+        })
+        .collect();
+    let segs = &segs[..];
     let mut me = ModelEstimate {
         model: st.name().into(),
         family: st.family().into(),
@@ -231,8 +266,14 @@ fn estimate_structure(
         notes: vec![],
     };
     let signals = st.signals();
+    me.notes
+        .extend(weak.iter().map(|w| format!("left out: {w}")));
     if segs.is_empty() {
-        me.error = Some("no maneuver in the log excites it".into());
+        me.error = Some(match weak.first() {
+            Some(w) => w.clone(),
+            None => "no maneuver in the log excites it; record the maneuvers of the autotune plan"
+                .into(),
+        });
         return me;
     }
     if let Some(missing) = signals.iter().find(|s| ds.get(**s).is_none()) {
@@ -317,7 +358,7 @@ fn estimate_structure(
         me.results.push(EstimatorResult {
             estimator: est,
             params: params_of(st, e),
-            derived: st.derived(&e.theta, &e.std_err, st.period(ds.h())),
+            derived: st.derived(&e.theta, &e.cov, st.period(ds.h())),
             condition: e.condition,
             sigma2: e.sigma2,
             samples: e.n,

@@ -66,23 +66,39 @@ fn continuous_values(arx: &Arx, th: &[f64], h: f64) -> Option<Vec<f64>> {
 }
 
 /// Derived continuous parameters with standard errors by first-order propagation of the
-/// parameters' standard errors (their correlations are ignored: an approximation, stated).
-pub fn arx_derived(arx: &Arx, th: &[f64], std: &[f64], h: f64) -> Vec<Param> {
+/// parameter covariance Σ: var(g) = ∇gᵀ Σ ∇g, the gradient by central differences.
+pub fn arx_derived(arx: &Arx, th: &[f64], cov: &[f64], h: f64) -> Vec<Param> {
     let Some(v) = continuous_values(arx, th, h) else {
         return vec![];
     };
-    let mut se = vec![0.0; v.len()];
-    for j in 0..th.len() {
-        let d = (th[j].abs() * 1e-6).max(1e-9);
-        let mut t = th.to_vec();
-        t[j] += d;
-        if let Some(v2) = continuous_values(arx, &t, h) {
+    let p = th.len();
+    let mut grad = vec![vec![0.0; p]; v.len()];
+    for j in 0..p {
+        let d = (th[j].abs() * 1e-6).max(1e-12);
+        let (mut tp, mut tm) = (th.to_vec(), th.to_vec());
+        tp[j] += d;
+        tm[j] -= d;
+        if let (Some(a), Some(b)) = (
+            continuous_values(arx, &tp, h),
+            continuous_values(arx, &tm, h),
+        ) {
             for i in 0..v.len() {
-                se[i] += ((v2[i] - v[i]) / d * std[j]).powi(2);
+                grad[i][j] = (a[i] - b[i]) / (2.0 * d);
             }
         }
     }
-    let se: Vec<f64> = se.into_iter().map(f64::sqrt).collect();
+    let se: Vec<f64> = grad
+        .iter()
+        .map(|g| {
+            let mut var = 0.0;
+            for a in 0..p {
+                for b in 0..p {
+                    var += g[a] * cov.get(a * p + b).copied().unwrap_or(0.0) * g[b];
+                }
+            }
+            var.max(0.0).sqrt()
+        })
+        .collect();
     let (iu, ou) = (arx.input.unit(), arx.output.unit());
     match arx.continuous {
         "first_order" => vec![

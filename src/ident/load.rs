@@ -40,6 +40,117 @@ struct Extracted {
     absent: Vec<(Signal, String)>,
 }
 
+/// How one topic's messages are turned into signal samples.
+struct TopicReader<'m> {
+    topic: String,
+    picker: FieldPicker,
+    /// (signal, its source, the picker slots that feed it)
+    sinks: Vec<(Signal, &'m topicmap::SignalSource, Vec<usize>)>,
+    stamp_slots: (Option<usize>, Option<usize>),
+    out: Vec<f64>,
+}
+
+impl<'m> TopicReader<'m> {
+    fn new(log: &McapLog, map: &'m TopicMap, topic: &str) -> Result<Self, LogError> {
+        let schema = log.schema(topic)?;
+        let fields = map.fields_of(topic);
+        let refs: Vec<&str> = fields.iter().map(|s| s.as_str()).collect();
+        let picker = FieldPicker::new(&schema, &refs).map_err(|e| LogError::Topic {
+            path: log.path().display().to_string(),
+            topic: topic.to_string(),
+            source: Box::new(e),
+        })?;
+        let sinks = map
+            .signals
+            .iter()
+            .filter(|(_, s)| s.topic == topic)
+            .filter_map(|(name, s)| {
+                let sig = Signal::from_name(name)?;
+                let slots = if s.unit == "quaternion" {
+                    ["x", "y", "z", "w"]
+                        .iter()
+                        .filter_map(|c| {
+                            fields.iter().position(|f| *f == format!("{}.{c}", s.field))
+                        })
+                        .collect()
+                } else {
+                    fields
+                        .iter()
+                        .position(|f| *f == s.field)
+                        .into_iter()
+                        .collect()
+                };
+                Some((sig, s, slots))
+            })
+            .collect();
+        Ok(TopicReader {
+            topic: topic.to_string(),
+            stamp_slots: (
+                fields.iter().position(|f| f == "header.stamp.sec"),
+                fields.iter().position(|f| f == "header.stamp.nanosec"),
+            ),
+            out: vec![f64::NAN; fields.len()],
+            picker,
+            sinks,
+        })
+    }
+
+    /// Picks one message's fields and appends the converted samples.
+    fn take(
+        &mut self,
+        map: &TopicMap,
+        log_time: u64,
+        data: &[u8],
+        raw_ns: &mut BTreeMap<Signal, (String, Vec<u64>, Vec<f64>)>,
+    ) -> Result<(), LogError> {
+        self.picker.pick(data, &mut self.out)?;
+        let out = &self.out;
+        let t = match (map.time_source, self.stamp_slots) {
+            (TimeSource::Header, (Some(s), Some(n))) if out[s] >= 0.0 => {
+                (out[s] as u64) * 1_000_000_000 + out[n] as u64
+            }
+            _ => log_time,
+        };
+        for (sig, src, slots) in &self.sinks {
+            let frame = src.frame.unwrap_or(map.frame_convention);
+            let name = sig.name();
+            let mut v = if src.unit == "quaternion" {
+                if slots.len() != 4 {
+                    continue;
+                }
+                let (mut x, mut y, mut z, mut w) =
+                    (out[slots[0]], out[slots[1]], out[slots[2]], out[slots[3]]);
+                if frame == Frame::EnuFlu {
+                    (x, y, z, w) = topicmap::quaternion_enu_flu_to_ned_frd(x, y, z, w);
+                }
+                let (phi, theta, psi) = topicmap::euler_from_quaternion(x, y, z, w);
+                match name {
+                    "phi" => phi,
+                    "theta" => theta,
+                    _ => psi,
+                }
+            } else {
+                let Some(&slot) = slots.first() else { continue };
+                let v = topicmap::to_si(out[slot], &src.unit);
+                if name == "x" || name == "y" {
+                    v
+                } else {
+                    topicmap::to_ned_frd(name, frame, v)
+                }
+            };
+            if let Some(k) = src.scale {
+                v *= k;
+            }
+            let e = raw_ns
+                .entry(*sig)
+                .or_insert_with(|| (self.topic.clone(), vec![], vec![]));
+            e.1.push(t);
+            e.2.push(v);
+        }
+        Ok(())
+    }
+}
+
 fn extract(logs: &[McapLog], map: &TopicMap) -> Result<(Extracted, u64), LogError> {
     let mut ex = Extracted::default();
     let mut raw_ns: BTreeMap<Signal, (String, Vec<u64>, Vec<f64>)> = BTreeMap::new();
@@ -47,108 +158,50 @@ fn extract(logs: &[McapLog], map: &TopicMap) -> Result<(Extracted, u64), LogErro
         for (name, m) in log.metadata()? {
             ex.metadata.insert(name, m);
         }
+        // One pass over the file for every topic the map needs (and the annotations).
+        let mut readers: Vec<TopicReader> = Vec::new();
         for topic in map.topics() {
-            if log.topic(&topic).is_none() {
-                continue;
+            if log.topic(&topic).is_some() {
+                readers.push(TopicReader::new(log, map, &topic)?);
             }
-            let schema = log.schema(&topic)?;
-            let fields = map.fields_of(&topic);
-            let refs: Vec<&str> = fields.iter().map(|s| s.as_str()).collect();
-            let picker = FieldPicker::new(&schema, &refs).map_err(|e| LogError::Topic {
-                path: log.path().display().to_string(),
-                topic: topic.clone(),
-                source: Box::new(e),
-            })?;
-            // Which slot feeds which signal (and how).
-            let sinks: Vec<(Signal, &topicmap::SignalSource, Vec<usize>)> = map
-                .signals
-                .iter()
-                .filter(|(_, s)| s.topic == topic)
-                .filter_map(|(name, s)| {
-                    let sig = Signal::from_name(name)?;
-                    let slots = if s.unit == "quaternion" {
-                        ["x", "y", "z", "w"]
-                            .iter()
-                            .filter_map(|c| {
-                                fields.iter().position(|f| *f == format!("{}.{c}", s.field))
-                            })
-                            .collect()
-                    } else {
-                        fields
-                            .iter()
-                            .position(|f| *f == s.field)
-                            .into_iter()
-                            .collect()
-                    };
-                    Some((sig, s, slots))
-                })
-                .collect();
-            let stamp_slots = (
-                fields.iter().position(|f| f == "header.stamp.sec"),
-                fields.iter().position(|f| f == "header.stamp.nanosec"),
-            );
-            let mut out = vec![f64::NAN; fields.len()];
-            for msg in log.raw_messages(Some(&[topic.as_str()])) {
-                let msg = msg?;
-                picker
-                    .pick(&msg.data, &mut out)
+        }
+        let mut wanted: Vec<&str> = readers.iter().map(|r| r.topic.as_str()).collect();
+        let has_annotations = log.topic(MANEUVER_TOPIC).is_some();
+        if has_annotations {
+            wanted.push(MANEUVER_TOPIC);
+        }
+        if wanted.is_empty() {
+            continue;
+        }
+        let index: std::collections::HashMap<String, usize> = readers
+            .iter()
+            .enumerate()
+            .map(|(i, r)| (r.topic.clone(), i))
+            .collect();
+        for msg in log.raw_messages(Some(&wanted)) {
+            let msg = msg?;
+            if let Some(&i) = index.get(&*msg.topic) {
+                readers[i]
+                    .take(map, msg.log_time, &msg.data, &mut raw_ns)
                     .map_err(|e| LogError::Message {
                         path: log.path().display().to_string(),
-                        topic: topic.clone(),
+                        topic: msg.topic.to_string(),
                         log_time: msg.log_time,
                         source: Box::new(e),
                     })?;
-                let t = match (map.time_source, stamp_slots) {
-                    (TimeSource::Header, (Some(s), Some(n))) if out[s] >= 0.0 => {
-                        (out[s] as u64) * 1_000_000_000 + out[n] as u64
+            } else if &*msg.topic == MANEUVER_TOPIC {
+                let value = crate::log::cdr::decode(&msg.schema, &msg.data).map_err(|e| {
+                    LogError::Message {
+                        path: log.path().display().to_string(),
+                        topic: MANEUVER_TOPIC.to_string(),
+                        log_time: msg.log_time,
+                        source: Box::new(e),
                     }
-                    _ => msg.log_time,
-                };
-                for (sig, src, slots) in &sinks {
-                    let frame = src.frame.unwrap_or(map.frame_convention);
-                    let name = sig.name();
-                    let mut v = if src.unit == "quaternion" {
-                        if slots.len() != 4 {
-                            continue;
-                        }
-                        let (mut x, mut y, mut z, mut w) =
-                            (out[slots[0]], out[slots[1]], out[slots[2]], out[slots[3]]);
-                        if frame == Frame::EnuFlu {
-                            (x, y, z, w) = topicmap::quaternion_enu_flu_to_ned_frd(x, y, z, w);
-                        }
-                        let (phi, theta, psi) = topicmap::euler_from_quaternion(x, y, z, w);
-                        match name {
-                            "phi" => phi,
-                            "theta" => theta,
-                            _ => psi,
-                        }
-                    } else {
-                        let Some(&slot) = slots.first() else { continue };
-                        let v = topicmap::to_si(out[slot], &src.unit);
-                        if name == "x" || name == "y" {
-                            v
-                        } else {
-                            topicmap::to_ned_frd(name, frame, v)
-                        }
-                    };
-                    if let Some(k) = src.scale {
-                        v *= k;
-                    }
-                    let e = raw_ns
-                        .entry(*sig)
-                        .or_insert_with(|| (topic.clone(), vec![], vec![]));
-                    e.1.push(t);
-                    e.2.push(v);
-                }
-            }
-        }
-        if log.topic(MANEUVER_TOPIC).is_some() {
-            for m in log.messages(Some(&[MANEUVER_TOPIC])) {
-                let m = m?;
-                let g = |f: &str| m.value.get(f);
+                })?;
+                let g = |f: &str| value.get(f);
                 let s = |f: &str| g(f).and_then(|v| v.as_str()).unwrap_or("").to_string();
                 ex.annotations.push((
-                    m.log_time,
+                    msg.log_time,
                     Annotation {
                         t_s: 0.0,
                         event: g("event").and_then(|v| v.as_u64()).unwrap_or(255) as u8,

@@ -9,6 +9,8 @@ pub struct Estimate {
     pub theta: Vec<f64>,
     /// Standard error of each parameter: sqrt of the covariance's diagonal.
     pub std_err: Vec<f64>,
+    /// The parameter covariance, p×p row-major (for propagating errors to derived quantities).
+    pub cov: Vec<f64>,
     /// Residual variance σ̂² = ‖y − Φθ‖²/(N − p).
     pub sigma2: f64,
     /// Condition number of Φ with its columns scaled to unit norm (so units do not count).
@@ -102,6 +104,9 @@ pub fn least_squares(
         std_err: (0..p)
             .map(|j| cov_s[(j, j)].max(0.0).sqrt() / norms[j])
             .collect(),
+        cov: (0..p * p)
+            .map(|i| cov_s[(i / p, i % p)] / (norms[i / p] * norms[i % p]))
+            .collect(),
         sigma2,
         condition,
         n,
@@ -153,6 +158,9 @@ pub fn instrumental_variables(
         theta: (0..p).map(|j| theta_s[j] / norms[j]).collect(),
         std_err: (0..p)
             .map(|j| cov_s[(j, j)].max(0.0).sqrt() / norms[j])
+            .collect(),
+        cov: (0..p * p)
+            .map(|i| cov_s[(i / p, i % p)] / (norms[i / p] * norms[i % p]))
             .collect(),
         sigma2,
         condition,

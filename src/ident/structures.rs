@@ -77,8 +77,9 @@ pub trait Structure {
     fn instrument_state(&self, theta: &[f64], p: &Piece) -> Vec<f64> {
         self.simulate(theta, p)
     }
-    /// Quantities derived from θ, with standard errors by first-order propagation.
-    fn derived(&self, _theta: &[f64], _std: &[f64], _h: f64) -> Vec<Param> {
+    /// Quantities derived from θ, with standard errors by first-order propagation of the
+    /// parameter covariance `cov` (p×p, row-major).
+    fn derived(&self, _theta: &[f64], _cov: &[f64], _h: f64) -> Vec<Param> {
         Vec::new()
     }
 }
@@ -519,7 +520,7 @@ impl Structure for Arx {
         }
         y
     }
-    fn derived(&self, th: &[f64], std: &[f64], h: f64) -> Vec<Param> {
-        super::linear::arx_derived(self, th, std, h)
+    fn derived(&self, th: &[f64], cov: &[f64], h: f64) -> Vec<Param> {
+        super::linear::arx_derived(self, th, cov, h)
     }
 }
