@@ -106,6 +106,13 @@ impl InputArgs {
 }
 
 fn main() -> ExitCode {
+    // Like every Unix filter: a closed pipe (`lolo-id estimate … | head`) ends the program
+    // quietly instead of a panic in println!.
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     match run(cli) {
         Ok(code) => code,

@@ -1,7 +1,7 @@
 //! `lolo-id record` end to end: through the binary on real files, and through the library with
 //! what was written compared with what the file decodes to.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use std::sync::atomic::AtomicBool;
 
@@ -11,25 +11,8 @@ use lolo_id::record::{prepare, RecordOptions};
 use lolo_id::sim::{self, Event, ManeuverEventKind, SimError, Sink};
 use lolo_id::vehicle::dynamics::ix;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_lolo-id"))
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("lolo-id-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn run(args: &[&str]) -> (bool, String, String) {
-    let out = bin().args(args).output().expect("the binary runs");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into(),
-        String::from_utf8_lossy(&out.stderr).into(),
-    )
-}
+mod common;
+use common::{bin, run, tmp};
 
 /// Everything the simulation handed to the writer, kept for comparison.
 #[derive(Default)]

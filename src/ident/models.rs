@@ -2,6 +2,23 @@
 
 use serde::{Deserialize, Serialize};
 
+/// JSON has no NaN: a non-finite number is written as `null` and read back as NaN.
+pub mod nan_as_null {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_finite() {
+            s.serialize_f64(*v)
+        } else {
+            s.serialize_none()
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    }
+}
+
 /// The models file's format version; `tune` refuses others.
 pub const MODELS_FORMAT_VERSION: u32 = 1;
 
@@ -31,7 +48,9 @@ pub struct Param {
     pub unit: String,
     /// Its physical meaning, e.g. `(X_u + X_prop,u)/(m − X_u̇)`.
     pub meaning: String,
+    #[serde(with = "nan_as_null")]
     pub value: f64,
+    #[serde(with = "nan_as_null")]
     pub std_err: f64,
     /// The value the simulator's parameter set implies, when the log carries it.
     #[serde(default)]
@@ -55,7 +74,9 @@ pub struct EstimatorResult {
     pub params: Vec<Param>,
     /// Continuous-time quantities derived from the parameters (τ, K, a1, a2, …).
     pub derived: Vec<Param>,
+    #[serde(with = "nan_as_null")]
     pub condition: f64,
+    #[serde(with = "nan_as_null")]
     pub sigma2: f64,
     pub samples: usize,
     pub fit: FitScores,

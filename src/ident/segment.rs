@@ -16,8 +16,10 @@ pub struct Segment {
     pub start_s: f64,
     pub end_s: f64,
     /// Mean surge speed, m/s.
+    #[serde(with = "crate::ident::models::nan_as_null")]
     pub operating_speed_m_s: f64,
     /// Standard deviation of the excited input, in its unit (RPM, or deg for fins).
+    #[serde(with = "crate::ident::models::nan_as_null")]
     pub excitation_level: f64,
     pub excitation_unit: String,
     /// `annotation` or `detected`.
@@ -252,7 +254,9 @@ pub fn detect(ds: &Dataset) -> Result<Vec<Segment>, IdentError> {
         }
         labels.push(best.map(|b| b.1));
     }
-    // Merge runs of one label (a single window of another label inside a run does not break it).
+    // Merge runs of one label across up to MAX_GAP unlabelled windows (an RTS may hold a level
+    // for a long time); a window of another kind ends the run.
+    const MAX_GAP: usize = 3;
     let mut out = Vec::new();
     let mut i = 0;
     while i < labels.len() {
@@ -263,26 +267,40 @@ pub fn detect(ds: &Dataset) -> Result<Vec<Segment>, IdentError> {
         let s = i;
         let mut e = i;
         let mut j = i + 1;
-        while j < labels.len() {
-            if labels[j] == Some(kind) {
-                e = j;
-                j += 1;
-            } else if j + 1 < labels.len() && labels[j + 1] == Some(kind) && labels[j].is_none() {
-                j += 1;
-            } else {
-                break;
+        while j < labels.len() && j <= e + MAX_GAP + 1 {
+            match labels[j] {
+                Some(k) if k == kind => e = j,
+                Some(_) => break,
+                None => {}
             }
+            j += 1;
         }
         i = e + 1;
-        // Trim to the first and last excitation step inside the run (and one window around it).
-        let x = &inputs.iter().find(|(k, _, _)| *k == kind).map(|v| &v.2);
+        // Trim to the first and last excitation step of the run, looking up to MAX_GAP windows
+        // beyond its ends (the first step may sit in a quiet window).
+        let x = inputs.iter().find(|(k, _, _)| *k == kind).map(|v| &v.2);
         let ex = kinds.iter().find(|(k, _)| *k == kind).map(|v| v.1);
-        let (mut a, mut b) = (s.saturating_sub(1) * w, ((e + 2) * w).min(ds.len));
+        // The step that ends a maneuver (its input back to the held value) is not the next
+        // one's first: steps within one window after the previous maneuver are transitions.
+        let prev_end = out
+            .last()
+            .map(|p: &Segment| ds.index(p.end_s) + 1 + w)
+            .unwrap_or(0);
+        let lo = (s.saturating_sub(MAX_GAP) * w).max(prev_end).max(1);
+        let hi = ((e + 1 + MAX_GAP) * w).min(ds.len);
+        let (mut a, mut b) = (s * w, ((e + 1) * w).min(ds.len));
         if let (Some(x), Some(ex)) = (x, ex) {
-            let steps: Vec<usize> = (a + 1..b)
+            let steps: Vec<usize> = (lo..hi)
                 .filter(|&k| (x[k] - x[k - 1]).abs() > ex.jump)
                 .collect();
-            if let (Some(&f), Some(&l)) = (steps.first(), steps.last()) {
+            // Steps beyond the run belong to it only if no other input is excited there.
+            let quiet = |k: usize| {
+                labels
+                    .get(k / w)
+                    .is_none_or(|l| l.is_none() || *l == Some(kind))
+            };
+            let inside: Vec<usize> = steps.into_iter().filter(|&k| quiet(k)).collect();
+            if let (Some(&f), Some(&l)) = (inside.first(), inside.last()) {
                 a = f;
                 b = l;
             }

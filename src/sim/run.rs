@@ -138,6 +138,10 @@ pub fn run(
     };
     let mut summary = RunSummary::default();
     let mut held_rpm = plan.initial.rpm;
+    // The controllers run through the whole plan (no bump at a maneuver change): only their
+    // references change.
+    let mut depth = DepthLoop::new(&cfg.gains);
+    let mut heading = HeadingLoop::new(&cfg.gains);
 
     'maneuvers: for (index, m) in plan.maneuvers.iter().enumerate() {
         let index = index as u32;
@@ -160,8 +164,6 @@ pub fn run(
         }
         let depth_ref = m.depth_m.unwrap_or(x[ix::Z]);
         let heading_ref = m.heading_deg.map(|d| d * DEG).unwrap_or(x[ix::PSI]);
-        let mut depth = DepthLoop::new(&cfg.gains);
-        let mut heading = HeadingLoop::new(&cfg.gains);
         let mut signal = m.excitation.clone().map(|e| {
             SignalGenerator::new(e, cfg.seed.wrapping_mul(1000).wrapping_add(index as u64))
         });

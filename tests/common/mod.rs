@@ -1,0 +1,123 @@
+//! Shared test helpers: temporary folders, the binary, and rewriting a log with changes
+//! (dropped topics, gaps, duplicates, NaN) the way real recordings go wrong.
+#![allow(dead_code)]
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+pub fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_lolo-id"))
+}
+
+pub fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("lolo-id-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Runs the binary: (success, stdout, stderr).
+pub fn run(args: &[&str]) -> (bool, String, String) {
+    let out = bin().args(args).output().expect("the binary runs");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
+}
+
+pub fn shipped_log() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("logs/run.mcap")
+}
+
+pub fn shared_data() -> Option<PathBuf> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/ros2");
+    if p.is_dir() {
+        Some(p)
+    } else {
+        eprintln!("skipping: {} is absent", p.display());
+        None
+    }
+}
+
+/// What to do with each message when rewriting a log.
+pub enum Edit {
+    Keep,
+    Drop,
+    /// Write it twice.
+    Duplicate,
+    /// Replace its payload.
+    Payload(Vec<u8>),
+    /// Change its log time.
+    Time(u64),
+}
+
+/// Rewrites `src` into `dst` (same schemas, channels and metadata), message by message.
+pub fn rewrite(src: &Path, dst: &Path, mut edit: impl FnMut(&str, u64, &[u8]) -> Edit) {
+    let data = std::fs::read(src).unwrap();
+    let mut w = mcap::WriteOptions::new()
+        .profile("ros2")
+        .create(std::io::BufWriter::new(std::fs::File::create(dst).unwrap()))
+        .unwrap();
+    let mut channels: BTreeMap<u16, u16> = BTreeMap::new();
+    let mut schemas: BTreeMap<u16, u16> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&data).unwrap() {
+        let m = m.unwrap();
+        let ch = &m.channel;
+        let cid = match channels.get(&ch.id) {
+            Some(c) => *c,
+            None => {
+                let sid = match &ch.schema {
+                    Some(s) => match schemas.get(&s.id) {
+                        Some(id) => *id,
+                        None => {
+                            let id = w.add_schema(&s.name, &s.encoding, &s.data).unwrap();
+                            schemas.insert(s.id, id);
+                            id
+                        }
+                    },
+                    None => 0,
+                };
+                let c = w
+                    .add_channel(sid, &ch.topic, &ch.message_encoding, &ch.metadata)
+                    .unwrap();
+                channels.insert(ch.id, c);
+                c
+            }
+        };
+        let header = |t: u64, seq: u32| mcap::records::MessageHeader {
+            channel_id: cid,
+            sequence: seq,
+            log_time: t,
+            publish_time: t,
+        };
+        match edit(&ch.topic, m.log_time, &m.data) {
+            Edit::Keep => w
+                .write_to_known_channel(&header(m.log_time, m.sequence), &m.data)
+                .unwrap(),
+            Edit::Drop => {}
+            Edit::Duplicate => {
+                w.write_to_known_channel(&header(m.log_time, m.sequence), &m.data)
+                    .unwrap();
+                w.write_to_known_channel(&header(m.log_time, m.sequence), &m.data)
+                    .unwrap();
+            }
+            Edit::Payload(p) => w
+                .write_to_known_channel(&header(m.log_time, m.sequence), &p)
+                .unwrap(),
+            Edit::Time(t) => w
+                .write_to_known_channel(&header(t, m.sequence), &m.data)
+                .unwrap(),
+        }
+    }
+    let log = lolo_id::log::reader::McapLog::open(src).unwrap();
+    for (name, meta) in log.metadata().unwrap() {
+        w.write_metadata(&mcap::records::Metadata {
+            name,
+            metadata: meta,
+        })
+        .unwrap();
+    }
+    w.finish().unwrap();
+}
