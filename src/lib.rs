@@ -15,4 +15,5 @@ pub mod pipeline;
 pub mod record;
 pub mod report;
 pub mod sim;
+pub mod tune;
 pub mod vehicle;

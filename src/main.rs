@@ -70,6 +70,62 @@ enum Command {
         #[arg(short, long)]
         output: Option<PathBuf>,
     },
+    /// Design the speed, pitch, depth and heading gains from a models file, check and write them
+    Tune {
+        /// Models file (from `estimate`)
+        models: PathBuf,
+        #[command(flatten)]
+        tune: TuneArgs,
+        /// Folder for gains.toml, gains.json and gains.ros2.yaml [default: beside the models file]
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
+    /// The whole job: segment, estimate, tune, verify, and write everything into one folder
+    Fit {
+        #[command(flatten)]
+        input: InputArgs,
+        #[command(flatten)]
+        tune: TuneArgs,
+        /// Output folder [default: beside the log, NAME.fit/]
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
+}
+
+#[derive(clap::Args)]
+struct TuneArgs {
+    /// Design spec (TOML): ω, ζ, α per loop, gates, steps; only the keys given override the defaults
+    #[arg(long)]
+    spec: Option<PathBuf>,
+    /// The gains the vehicle runs now (TOML): refused loops keep them, and staged steps towards the new gains are written
+    #[arg(long)]
+    previous: Option<PathBuf>,
+}
+
+impl TuneArgs {
+    fn load(
+        &self,
+    ) -> anyhow::Result<(lolo_id::tune::spec::Spec, Option<lolo_id::control::GainSet>)> {
+        let spec = match &self.spec {
+            Some(p) => lolo_id::tune::spec::Spec::load(p)?,
+            None => lolo_id::tune::spec::Spec::default(),
+        };
+        let previous = match &self.previous {
+            Some(p) => {
+                let (g, missing) = lolo_id::control::GainSet::load(p)?;
+                if !missing.is_empty() {
+                    anyhow::bail!(
+                        "{}: the previous gains lack {}",
+                        p.display(),
+                        missing.join(", ")
+                    );
+                }
+                Some(g)
+            }
+            None => None,
+        };
+        Ok((spec, previous))
+    }
 }
 
 #[derive(clap::Args)]
@@ -190,7 +246,117 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 ExitCode::from(2)
             })
         }
+        Command::Tune {
+            models,
+            tune,
+            output,
+        } => cmd_tune(&models, &tune, output),
+        Command::Fit {
+            input,
+            tune,
+            output,
+        } => cmd_fit(&input, &tune, output),
     }
+}
+
+fn cmd_tune(
+    models_path: &std::path::Path,
+    args: &TuneArgs,
+    output: Option<PathBuf>,
+) -> anyhow::Result<ExitCode> {
+    let text = std::fs::read_to_string(models_path)
+        .with_context(|| format!("reading {}", models_path.display()))?;
+    let models: lolo_id::ident::Models = serde_json::from_str(&text).with_context(|| {
+        format!(
+            "{}: not a models file as `lolo-id estimate` writes it",
+            models_path.display()
+        )
+    })?;
+    lolo_id::tune::check_models(&models).with_context(|| models_path.display().to_string())?;
+    let (spec, previous) = args.load()?;
+    let base = previous
+        .clone()
+        .unwrap_or_else(lolo_id::control::GainSet::nominal);
+    let t = lolo_id::tune::tune(&models, &spec, &base);
+    print!("{}", tables::tune_summary(&t));
+    let dir = output.unwrap_or_else(|| {
+        models_path
+            .parent()
+            .unwrap_or(std::path::Path::new("."))
+            .to_path_buf()
+    });
+    let written = lolo_id::tune::output::write_gains(&dir, &t, &models, previous.as_ref())?;
+    println!(
+        "wrote {}",
+        written
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    Ok(if t.accepted().len() == t.loops.len() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(2)
+    })
+}
+
+fn cmd_fit(
+    input: &InputArgs,
+    args: &TuneArgs,
+    output: Option<PathBuf>,
+) -> anyhow::Result<ExitCode> {
+    let started = std::time::Instant::now();
+    let (spec, previous) = args.load()?;
+    let dir = output.unwrap_or_else(|| pipeline::default_fit_dir(&input.log[0]));
+    let run = pipeline::fit(&input.input(), &dir, &spec, previous.as_ref())?;
+    let kinds: Vec<String> = run
+        .segments
+        .segments
+        .iter()
+        .map(|s| s.kind.as_str().to_string())
+        .collect();
+    println!(
+        "{}: {:.0} s of data, {} maneuvers ({})",
+        run.dataset.source,
+        run.dataset.t(run.dataset.len.saturating_sub(1)),
+        kinds.len(),
+        kinds.join(", ")
+    );
+    println!("held-out Fit: {}", tables::fit_line(&run.models));
+    let m = &run.models;
+    let v = |model: &str, p: &str| {
+        m.get(model)
+            .and_then(|me| me.chosen_result())
+            .and_then(|r| r.value(p))
+            .map(|x| format!("{x:.3}"))
+            .unwrap_or_else(|| "—".into())
+    };
+    println!(
+        "actuators: propeller τ {} / {} s, elevator τ {} s k {} /s, rudder τ {} s k {} /s",
+        v("propeller1", "tau"),
+        v("propeller2", "tau"),
+        v("elevator", "tau"),
+        v("elevator", "k"),
+        v("rudder", "tau"),
+        v("rudder", "k")
+    );
+    print!("{}", tables::tune_summary(&run.tuned));
+    for w in run.models.warnings.iter().take(5) {
+        println!("warning: {w}");
+    }
+    println!(
+        "wrote {} ({} files) in {:.2} s",
+        dir.display(),
+        run.written.len(),
+        started.elapsed().as_secs_f64()
+    );
+    let all = run.tuned.accepted().len() == run.tuned.loops.len();
+    Ok(if all {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(2)
+    })
 }
 
 fn print_data_issues(ds: &lolo_id::ident::Dataset) {

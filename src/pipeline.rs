@@ -123,3 +123,61 @@ pub fn estimate_models(
     }
     Ok((ds, segs, models))
 }
+
+/// What `fit` produced.
+pub struct FitRun {
+    pub dataset: Dataset,
+    pub segments: Segments,
+    pub models: Models,
+    pub tuned: crate::tune::TuneResult,
+    pub written: Vec<PathBuf>,
+}
+
+/// Where `fit` writes by default: beside the log, `NAME.fit/`.
+pub fn default_fit_dir(log: &Path) -> PathBuf {
+    let stem = log
+        .file_stem()
+        .unwrap_or_default()
+        .to_string_lossy()
+        .to_string();
+    log.with_file_name(format!("{stem}.fit"))
+}
+
+/// segment → estimate → tune → gains, every stage's output written into `dir`.
+pub fn fit(
+    input: &Input,
+    dir: &Path,
+    spec: &crate::tune::spec::Spec,
+    previous: Option<&crate::control::GainSet>,
+) -> anyhow::Result<FitRun> {
+    let (dataset, segments, models) = estimate_models(input, None)?;
+    let base = previous
+        .cloned()
+        .unwrap_or_else(crate::control::GainSet::nominal);
+    let tuned = crate::tune::tune(&models, spec, &base);
+    let mut written = Vec::new();
+    let mut put = |name: &str, bytes: Vec<u8>| -> anyhow::Result<()> {
+        let p = dir.join(name);
+        crate::report::write_atomic(&p, &bytes)
+            .with_context(|| format!("writing {}", p.display()))?;
+        written.push(p);
+        Ok(())
+    };
+    put("segments.json", serde_json::to_vec_pretty(&segments)?)?;
+    put("models.json", serde_json::to_vec_pretty(&models)?)?;
+    put("models.csv", crate::report::tables::models_csv(&models)?)?;
+    put(
+        "verification.csv",
+        crate::report::tables::verification_csv(&tuned)?,
+    )?;
+    written.extend(crate::tune::output::write_gains(
+        dir, &tuned, &models, previous,
+    )?);
+    Ok(FitRun {
+        dataset,
+        segments,
+        models,
+        tuned,
+        written,
+    })
+}

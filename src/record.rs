@@ -53,7 +53,17 @@ pub fn prepare(opts: &RecordOptions) -> anyhow::Result<(SimConfig, Scenario)> {
     let plan = Plan::resolve(&opts.plan)?;
     let (_, noise) = NoiseConfig::resolve(&opts.noise)?;
     let gains = match &opts.gains {
-        Some(p) => GainSet::load(p)?,
+        Some(p) => {
+            let (g, missing) = GainSet::load(p)?;
+            if !missing.is_empty() {
+                eprintln!(
+                    "note: {} has no {} gains: the nominal ones are used for them",
+                    p.display(),
+                    missing.join(", ")
+                );
+            }
+            g
+        }
         None => GainSet::nominal(),
     };
     let cfg = SimConfig {

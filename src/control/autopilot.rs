@@ -32,16 +32,76 @@ impl GainSet {
             .expect("the embedded nominal gain set is valid")
     }
 
-    pub fn from_toml(text: &str, origin: &str) -> Result<GainSet, ControlError> {
-        let g: GainSet = toml::from_str(text).map_err(|e| ControlError::Toml {
+    /// A gain set from TOML. A file may hold only some loops (as `tune` writes when it refuses
+    /// a loop): the others are taken from `base`, and their names are returned.
+    pub fn from_toml_over(
+        text: &str,
+        origin: &str,
+        base: &GainSet,
+    ) -> Result<(GainSet, Vec<&'static str>), ControlError> {
+        let p: PartialGainSet = toml::from_str(text).map_err(|e| ControlError::Toml {
             origin: origin.into(),
             message: e.to_string().trim_end().into(),
         })?;
+        let mut missing = Vec::new();
+        let mut take = |name: &'static str, v: Option<PidGains>, b: PidGains| {
+            v.unwrap_or_else(|| {
+                missing.push(name);
+                b
+            })
+        };
+        let g = GainSet {
+            name: p.name.unwrap_or_else(|| base.name.clone()),
+            speed: take("speed", p.speed, base.speed),
+            speed_feedforward_rpm_per_m_s: p
+                .speed_feedforward_rpm_per_m_s
+                .unwrap_or(base.speed_feedforward_rpm_per_m_s),
+            pitch: take("pitch", p.pitch, base.pitch),
+            depth: take("depth", p.depth, base.depth),
+            heading: take("heading", p.heading, base.heading),
+        };
+        g.validate(origin)?;
+        Ok((g, missing))
+    }
+
+    /// A complete gain set from TOML.
+    pub fn from_toml(text: &str, origin: &str) -> Result<GainSet, ControlError> {
+        let (g, missing) = GainSet::from_toml_over(text, origin, &GainSet::placeholder())?;
+        if !missing.is_empty() {
+            return Err(ControlError::Invalid {
+                origin: origin.into(),
+                key: missing.join(", "),
+                why: "missing: a complete gain set has speed, pitch, depth and heading".into(),
+            });
+        }
+        Ok(g)
+    }
+
+    fn placeholder() -> GainSet {
+        let z = PidGains {
+            kp: 0.0,
+            ki: 0.0,
+            kd: 0.0,
+            tf_s: 0.0,
+            output_min: -1.0,
+            output_max: 1.0,
+        };
+        GainSet {
+            name: String::new(),
+            speed: z,
+            speed_feedforward_rpm_per_m_s: 0.0,
+            pitch: z,
+            depth: z,
+            heading: z,
+        }
+    }
+
+    fn validate(&self, origin: &str) -> Result<(), ControlError> {
         for (name, p) in [
-            ("speed", &g.speed),
-            ("pitch", &g.pitch),
-            ("depth", &g.depth),
-            ("heading", &g.heading),
+            ("speed", &self.speed),
+            ("pitch", &self.pitch),
+            ("depth", &self.depth),
+            ("heading", &self.heading),
         ] {
             let vals = [p.kp, p.ki, p.kd, p.tf_s, p.output_min, p.output_max];
             if !vals.iter().all(|v| v.is_finite()) || p.output_min >= p.output_max || p.tf_s < 0.0 {
@@ -52,16 +112,57 @@ impl GainSet {
                 });
             }
         }
-        Ok(g)
+        if !self.speed_feedforward_rpm_per_m_s.is_finite() {
+            return Err(ControlError::Invalid {
+                origin: origin.into(),
+                key: "speed_feedforward_rpm_per_m_s".into(),
+                why: "must be finite".into(),
+            });
+        }
+        Ok(())
     }
 
-    pub fn load(path: &Path) -> Result<GainSet, ControlError> {
+    /// A gain set file, the loops it lacks taken from the nominal set (their names returned).
+    pub fn load(path: &Path) -> Result<(GainSet, Vec<&'static str>), ControlError> {
         let text = std::fs::read_to_string(path).map_err(|e| ControlError::Io {
             path: path.display().to_string(),
             source: e,
         })?;
-        GainSet::from_toml(&text, &path.display().to_string())
+        GainSet::from_toml_over(&text, &path.display().to_string(), &GainSet::nominal())
     }
+
+    /// The TOML of the loops given (all when `loops` is None), as `from_toml_over` reads it.
+    pub fn to_toml(&self, loops: Option<&[&str]>) -> String {
+        let has = |n: &str| loops.is_none_or(|l| l.contains(&n));
+        let p = PartialGainSet {
+            name: Some(self.name.clone()),
+            speed: has("speed").then_some(self.speed),
+            speed_feedforward_rpm_per_m_s: has("speed")
+                .then_some(self.speed_feedforward_rpm_per_m_s),
+            pitch: has("pitch").then_some(self.pitch),
+            depth: has("depth").then_some(self.depth),
+            heading: has("heading").then_some(self.heading),
+        };
+        toml::to_string(&p).unwrap_or_default()
+    }
+}
+
+/// A gain set in which any loop may be missing (what a gains file may hold).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PartialGainSet {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    name: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    speed_feedforward_rpm_per_m_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    speed: Option<PidGains>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pitch: Option<PidGains>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    depth: Option<PidGains>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    heading: Option<PidGains>,
 }
 
 /// What the controller measures (NED/FRD, rad).

@@ -723,5 +723,6 @@ pub fn estimate(ds: &Dataset, segs: &Segments, log_sha256: &str, opts: &Estimate
         rate_hz: ds.rate_hz,
         models,
         warnings,
+        truth_parameters: ds.truth_parameters().map(|s| s.to_string()),
     }
 }

@@ -137,6 +137,10 @@ pub struct Models {
     pub rate_hz: f64,
     pub models: Vec<ModelEstimate>,
     pub warnings: Vec<String>,
+    /// The simulator's parameter set (TOML) when the log came from `record`: tune verifies the
+    /// gains against this truth.
+    #[serde(default)]
+    pub truth_parameters: Option<String>,
 }
 
 impl Models {

@@ -183,3 +183,163 @@ pub fn models_csv(m: &Models) -> Result<Vec<u8>, csv::Error> {
 pub fn chosen(me: &ModelEstimate) -> Option<(&EstimatorResult, Estimator)> {
     me.chosen_result().map(|r| (r, r.estimator))
 }
+
+fn num(v: f64, prec: usize) -> String {
+    if v.is_finite() {
+        format!("{v:.prec$}")
+    } else if v.is_infinite() {
+        "inf".into()
+    } else {
+        "-".into()
+    }
+}
+
+/// The loops' designs as CSV: gains, margins, and the step checks on model and truth.
+pub fn verification_csv(t: &crate::tune::TuneResult) -> Result<Vec<u8>, csv::Error> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record([
+        "loop",
+        "status",
+        "omega_rad_s",
+        "zeta",
+        "alpha",
+        "kp",
+        "ki",
+        "kd",
+        "gain_margin_db",
+        "phase_margin_deg",
+        "delay_margin_s",
+        "plant",
+        "on",
+        "overshoot_pct",
+        "rise_time_s",
+        "settling_time_s",
+        "actuator_peak_pct",
+        "saturated_s",
+        "normalised_ise",
+        "refused_because",
+    ])?;
+    for l in &t.loops {
+        let p = l.parallel;
+        let m = l.margins;
+        let mut rows: Vec<(&str, Option<&crate::tune::Verification>)> =
+            vec![("model", l.on_model.as_ref())];
+        if l.on_truth.is_some() {
+            rows.push(("truth", l.on_truth.as_ref()));
+        }
+        for (on, v) in rows {
+            let vm = v.map(|v| v.metrics);
+            w.write_record([
+                l.name.as_str(),
+                if l.refused.is_some() { "refused" } else { "ok" },
+                &num(l.omega, 4),
+                &num(l.zeta, 3),
+                &num(l.alpha, 3),
+                &p.map(|p| num(p.kp, 6)).unwrap_or_default(),
+                &p.map(|p| num(p.ki, 6)).unwrap_or_default(),
+                &p.map(|p| num(p.kd, 6)).unwrap_or_default(),
+                &m.map(|m| num(m.gain_margin_db, 2)).unwrap_or_default(),
+                &m.map(|m| num(m.phase_margin_deg, 1)).unwrap_or_default(),
+                &m.map(|m| num(m.delay_margin_s, 3)).unwrap_or_default(),
+                l.plant.as_str(),
+                on,
+                &vm.map(|m| num(m.overshoot_pct, 2)).unwrap_or_default(),
+                &vm.map(|m| num(m.rise_time_s, 2)).unwrap_or_default(),
+                &vm.map(|m| num(m.settling_time_s, 2)).unwrap_or_default(),
+                &vm.map(|m| num(m.actuator_peak_pct, 1)).unwrap_or_default(),
+                &vm.map(|m| num(m.saturated_s, 2)).unwrap_or_default(),
+                &v.map(|v| num(v.normalised_ise, 5)).unwrap_or_default(),
+                l.refused.as_deref().unwrap_or(""),
+            ])?;
+        }
+    }
+    w.into_inner().map_err(|e| csv::Error::from(e.into_error()))
+}
+
+/// The summary of a tuning a person reads: one line per loop, then warnings.
+pub fn tune_summary(t: &crate::tune::TuneResult) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "{:<8} {:<36} {:<22} {:<30} truth nISE",
+        "loop", "gains (kp ki kd)", "margins GM PM DM", "step on model: os rise settle"
+    );
+    for l in &t.loops {
+        if let Some(why) = &l.refused {
+            let _ = writeln!(out, "{:<8} NO GAINS: {why}", l.name);
+            continue;
+        }
+        let g = l
+            .parallel
+            .map(|p| format!("{} {} {}", fmt_num(p.kp), fmt_num(p.ki), fmt_num(p.kd)))
+            .unwrap_or_default();
+        let m = l
+            .margins
+            .map(|m| {
+                format!(
+                    "{} {:.0}° {:.1}s",
+                    if m.gain_margin_db.is_finite() {
+                        format!("{:.0}dB", m.gain_margin_db)
+                    } else {
+                        "∞".into()
+                    },
+                    m.phase_margin_deg,
+                    m.delay_margin_s
+                )
+            })
+            .unwrap_or_default();
+        let s = l
+            .on_model
+            .as_ref()
+            .map(|v| {
+                let m = v.metrics;
+                format!(
+                    "{:.0}% {}s {}s{}",
+                    m.overshoot_pct,
+                    num(m.rise_time_s, 1),
+                    num(m.settling_time_s, 0),
+                    if m.saturated_s > 0.0 {
+                        format!(" sat {:.1}s", m.saturated_s)
+                    } else {
+                        String::new()
+                    }
+                )
+            })
+            .unwrap_or_else(|| "-".into());
+        let tr = l
+            .on_truth
+            .as_ref()
+            .map(|v| num(v.normalised_ise, 4))
+            .unwrap_or_else(|| "-".into());
+        let _ = writeln!(out, "{:<8} {:<36} {:<22} {:<30} {}", l.name, g, m, s, tr);
+    }
+    for l in &t.loops {
+        for w in &l.warnings {
+            let _ = writeln!(out, "warning: {w}");
+        }
+    }
+    out
+}
+
+/// Held-out Fit of the main models on one line.
+pub fn fit_line(m: &Models) -> String {
+    let mut parts = Vec::new();
+    for name in [
+        "surge",
+        "pitch",
+        "yaw",
+        "heave",
+        "speed_linear",
+        "pitch_linear",
+        "heading_linear",
+    ] {
+        if let Some(me) = m.get(name) {
+            let f = me.chosen_result().and_then(|r| r.fit.heldout_mean);
+            parts.push(format!(
+                "{name} {}",
+                f.map(|f| format!("{f:.1}%")).unwrap_or_else(|| "—".into())
+            ));
+        }
+    }
+    parts.join("  ")
+}

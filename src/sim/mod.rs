@@ -3,6 +3,7 @@
 pub mod plan;
 pub mod run;
 pub mod signal;
+pub mod steps;
 
 pub use plan::{ManeuverKind, Plan};
 pub use run::{run, Event, ManeuverEvent, ManeuverEventKind, RunSummary, SimConfig, Sink};

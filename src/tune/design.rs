@@ -1,0 +1,331 @@
+//! Control design by pole placement (METHOD.md §5; seed 2.48–2.52, Åström et al. 1993).
+//! One small function per law; each names its parameters with units and cites its source.
+//! Every law is checked in the tests against an independent computation: the closed-loop
+//! characteristic polynomial of plant × controller has the requested roots.
+
+use serde::{Deserialize, Serialize};
+
+/// Standard-form PID F(s) = K_c(1 + 1/(T_i s) + T_d s).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StandardPid {
+    pub kc: f64,
+    pub ti_s: f64,
+    pub td_s: f64,
+}
+
+/// Parallel-form PID F(s) = K_p + K_i/s + K_d s.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ParallelPid {
+    pub kp: f64,
+    pub ki: f64,
+    pub kd: f64,
+}
+
+impl StandardPid {
+    pub fn parallel(&self) -> ParallelPid {
+        ParallelPid {
+            kp: self.kc,
+            ki: if self.ti_s.is_finite() && self.ti_s != 0.0 {
+                self.kc / self.ti_s
+            } else {
+                0.0
+            },
+            kd: self.kc * self.td_s,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DesignError {
+    #[error("{loop_name}: the spec asks for impossible poles: {why}")]
+    Impossible { loop_name: String, why: String },
+    #[error("{loop_name}: the plant model is unusable: {why}")]
+    Plant { loop_name: String, why: String },
+}
+
+fn impossible(loop_name: &str, why: String) -> DesignError {
+    DesignError::Impossible {
+        loop_name: loop_name.into(),
+        why,
+    }
+}
+
+/// Pitch PID for G(s) = K/(1 + a1 s + a2 s²) placing the closed-loop poles at
+/// (s + αω)(s² + 2ζωs + ω²) (seed 2.51–2.52 with a1 = T1 + T2, a2 = T1T2):
+/// K_c = (a2(1+2ζα)ω² − 1)/K, T_i = (a2(1+2ζα)ω² − 1)/(a2αω³),
+/// T_d = (a2(α+2ζ)ω − a1)/(a2(1+2ζα)ω² − 1).
+/// `k` in output per input (rad/rad for θ/δe), `a1` in s, `a2` in s², `omega` in rad/s.
+/// Returns the PID and α_c = a1/(a2ω) − 2ζ, the α at which T_d = 0 (a PI suffices).
+pub fn pole_placement_pid_second_order(
+    k: f64,
+    a1: f64,
+    a2: f64,
+    omega: f64,
+    zeta: f64,
+    alpha: f64,
+) -> Result<(StandardPid, f64), DesignError> {
+    if !(k.is_finite() && k != 0.0 && a2 > 0.0 && a1.is_finite()) {
+        return Err(DesignError::Plant {
+            loop_name: "pitch".into(),
+            why: format!("needs K ≠ 0 and a2 > 0 (K = {k}, a1 = {a1}, a2 = {a2})"),
+        });
+    }
+    let m = a2 * (1.0 + 2.0 * zeta * alpha) * omega * omega - 1.0;
+    if !(m > 0.0) {
+        return Err(impossible(
+            "pitch",
+            format!(
+                "K_c·K = a2(1+2ζα)ω² − 1 = {m:.3} ≤ 0: ω must exceed 1/√(a2(1+2ζα)) = {:.3} rad/s",
+                1.0 / (a2 * (1.0 + 2.0 * zeta * alpha)).sqrt()
+            ),
+        ));
+    }
+    let kc = m / k;
+    let ti = m / (a2 * alpha * omega.powi(3));
+    let td = (a2 * (alpha + 2.0 * zeta) * omega - a1) / m;
+    if !(ti > 0.0) {
+        return Err(impossible("pitch", format!("T_i = {ti:.3} s ≤ 0")));
+    }
+    if td < 0.0 {
+        return Err(impossible(
+            "pitch",
+            format!(
+                "T_d = {td:.3} s < 0: α is below α_c = {:.3}",
+                a1 / (a2 * omega) - 2.0 * zeta
+            ),
+        ));
+    }
+    Ok((
+        StandardPid {
+            kc,
+            ti_s: ti,
+            td_s: td,
+        },
+        a1 / (a2 * omega) - 2.0 * zeta,
+    ))
+}
+
+/// Speed PI for G(s) = K/(1 + sT) placing the poles at s² + 2ζωs + ω² (METHOD.md §5.2):
+/// K_c = (2ζωT − 1)/K, T_i = (2ζωT − 1)/(Tω²). `k` in (m/s)/RPM, `t` in s.
+pub fn pole_placement_pi_first_order(
+    k: f64,
+    t: f64,
+    omega: f64,
+    zeta: f64,
+) -> Result<StandardPid, DesignError> {
+    if !(k.is_finite() && k != 0.0 && t > 0.0) {
+        return Err(DesignError::Plant {
+            loop_name: "speed".into(),
+            why: format!("needs K ≠ 0 and T > 0 (K = {k}, T = {t})"),
+        });
+    }
+    let m = 2.0 * zeta * omega * t - 1.0;
+    if !(m > 0.0) {
+        return Err(impossible(
+            "speed",
+            format!(
+                "K_c·K = 2ζωT − 1 = {m:.3} ≤ 0: ω must exceed 1/(2ζT) = {:.3} rad/s",
+                1.0 / (2.0 * zeta * t)
+            ),
+        ));
+    }
+    Ok(StandardPid {
+        kc: m / k,
+        ti_s: m / (t * omega * omega),
+        td_s: 0.0,
+    })
+}
+
+/// Heading PID for G(s) = K/(s(1 + sT)) placing the poles at (s + αω)(s² + 2ζωs + ω²)
+/// (METHOD.md §5.3): K_p = (1+2ζα)ω²T/K, K_i = αω³T/K, K_d = ((α+2ζ)ωT − 1)/K.
+/// `k` in (rad/s)/rad, `t` in s.
+pub fn pole_placement_pid_integrator(
+    k: f64,
+    t: f64,
+    omega: f64,
+    zeta: f64,
+    alpha: f64,
+) -> Result<ParallelPid, DesignError> {
+    if !(k.is_finite() && k != 0.0 && t > 0.0) {
+        return Err(DesignError::Plant {
+            loop_name: "heading".into(),
+            why: format!("needs K ≠ 0 and T > 0 (K = {k}, T = {t})"),
+        });
+    }
+    let kd = ((alpha + 2.0 * zeta) * omega * t - 1.0) / k;
+    if kd * k < 0.0 {
+        return Err(impossible(
+            "heading",
+            format!(
+                "K_d·K = (α+2ζ)ωT − 1 < 0: ω must exceed 1/((α+2ζ)T) = {:.3} rad/s",
+                1.0 / ((alpha + 2.0 * zeta) * t)
+            ),
+        ));
+    }
+    Ok(ParallelPid {
+        kp: (1.0 + 2.0 * zeta * alpha) * omega * omega * t / k,
+        ki: alpha * omega.powi(3) * t / k,
+        kd,
+    })
+}
+
+/// Depth outer loop (METHOD.md §5.4, seed 2.5.3): with the pitch loop fast, ż ≈ −u0·θ_ref and
+/// θ_ref = −(K_z e_z + K_zi ∫e_z) gives s² + u0K_z s + u0K_zi = s² + 2ζ_zω_z s + ω_z²:
+/// K_z = 2ζ_zω_z/u0 [rad/m], K_zi = ω_z²/u0 [rad/(m s)].
+pub fn depth_outer_pi(u0: f64, omega_z: f64, zeta_z: f64) -> Result<ParallelPid, DesignError> {
+    if !(u0 > 0.1) {
+        return Err(DesignError::Plant {
+            loop_name: "depth".into(),
+            why: format!("the operating speed u0 = {u0} m/s is too low for depth control by pitch"),
+        });
+    }
+    Ok(ParallelPid {
+        kp: 2.0 * zeta_z * omega_z / u0,
+        ki: omega_z * omega_z / u0,
+        kd: 0.0,
+    })
+}
+
+/// Gains for a double integrator under feedback linearisation (METHOD.md §5.5): the same
+/// (s + αω)(s² + 2ζωs + ω²): K_d = (α+2ζ)ω, K_p = (1+2ζα)ω², K_i = αω³.
+pub fn feedback_linearisation_pid(omega: f64, zeta: f64, alpha: f64) -> ParallelPid {
+    ParallelPid {
+        kp: (1.0 + 2.0 * zeta * alpha) * omega * omega,
+        ki: alpha * omega.powi(3),
+        kd: (alpha + 2.0 * zeta) * omega,
+    }
+}
+
+/// Fin-loop gain scheduling (METHOD.md §5.6): fin authority ∝ u², so K(u) = K(u0)·(u0/u)².
+pub fn fin_schedule(gain_at_u0: f64, u0: f64, u: f64) -> f64 {
+    gain_at_u0 * (u0 / u).powi(2)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Polynomial product, coefficients highest power first.
+    fn mul(a: &[f64], b: &[f64]) -> Vec<f64> {
+        let mut c = vec![0.0; a.len() + b.len() - 1];
+        for (i, x) in a.iter().enumerate() {
+            for (j, y) in b.iter().enumerate() {
+                c[i + j] += x * y;
+            }
+        }
+        c
+    }
+
+    fn add(a: &[f64], b: &[f64]) -> Vec<f64> {
+        let n = a.len().max(b.len());
+        let pad = |v: &[f64]| {
+            let mut p = vec![0.0; n - v.len()];
+            p.extend_from_slice(v);
+            p
+        };
+        pad(a).iter().zip(pad(b)).map(|(x, y)| x + y).collect()
+    }
+
+    fn monic(p: &[f64]) -> Vec<f64> {
+        p.iter().map(|c| c / p[0]).collect()
+    }
+
+    fn assert_poly(got: &[f64], want: &[f64]) {
+        let (g, w) = (monic(got), monic(want));
+        assert_eq!(g.len(), w.len(), "{g:?} vs {w:?}");
+        for (a, b) in g.iter().zip(&w) {
+            // Tolerance relative to the coefficient: the laws are exact, only rounding remains.
+            assert!((a - b).abs() <= 1e-9 * b.abs().max(1.0), "{g:?} vs {w:?}");
+        }
+    }
+
+    fn target3(omega: f64, zeta: f64, alpha: f64) -> Vec<f64> {
+        mul(
+            &[1.0, alpha * omega],
+            &[1.0, 2.0 * zeta * omega, omega * omega],
+        )
+    }
+
+    #[test]
+    fn pitch_pid_places_the_three_poles() {
+        // G = K/(a2 s² + a1 s + 1), F = K_c(T_iT_d s² + T_i s + 1)/(T_i s):
+        // closed loop T_i s (a2 s² + a1 s + 1) + K K_c (T_iT_d s² + T_i s + 1).
+        for (k, a1, a2) in [(-1.4, 3.3, 5.2), (2.0, 0.5, 3.0), (0.7, 1.0, 2.0)] {
+            let (omega, zeta, alpha) = (0.6, 0.8, 1.5);
+            let (pid, alpha_c) =
+                pole_placement_pid_second_order(k, a1, a2, omega, zeta, alpha).unwrap();
+            let plant_side = mul(&[pid.ti_s, 0.0], &[a2, a1, 1.0]);
+            let ctrl_side: Vec<f64> = [pid.ti_s * pid.td_s, pid.ti_s, 1.0]
+                .iter()
+                .map(|c| c * k * pid.kc)
+                .collect();
+            assert_poly(&add(&plant_side, &ctrl_side), &target3(omega, zeta, alpha));
+            // At α = α_c the derivative vanishes.
+            if alpha_c > 0.0 {
+                let (pi, _) =
+                    pole_placement_pid_second_order(k, a1, a2, omega, zeta, alpha_c).unwrap();
+                assert!(pi.td_s.abs() < 1e-12, "{}", pi.td_s);
+            }
+        }
+    }
+
+    #[test]
+    fn speed_pi_places_the_two_poles() {
+        // G = K/(T s + 1), F = K_c(T_i s + 1)/(T_i s): T_i s (T s + 1) + K K_c (T_i s + 1).
+        let (k, t, omega, zeta) = (0.0021, 2.0, 0.5, 0.9);
+        let pi = pole_placement_pi_first_order(k, t, omega, zeta).unwrap();
+        let cl = add(
+            &mul(&[pi.ti_s, 0.0], &[t, 1.0]),
+            &[k * pi.kc * pi.ti_s, k * pi.kc],
+        );
+        assert_poly(&cl, &[1.0, 2.0 * zeta * omega, omega * omega]);
+    }
+
+    #[test]
+    fn heading_pid_places_the_three_poles() {
+        // G = K/(s(T s + 1)), F = (K_d s² + K_p s + K_i)/s: s²(T s + 1) + K(K_d s² + K_p s + K_i).
+        let (k, t, omega, zeta, alpha) = (0.75, 3.5, 0.25, 0.9, 1.0);
+        let pid = pole_placement_pid_integrator(k, t, omega, zeta, alpha).unwrap();
+        let cl = add(&[t, 1.0, 0.0, 0.0], &[k * pid.kd, k * pid.kp, k * pid.ki]);
+        assert_poly(&cl, &target3(omega, zeta, alpha));
+    }
+
+    #[test]
+    fn depth_cascade_places_the_outer_poles() {
+        let (u0, omega, zeta) = (1.5, 0.1, 1.0);
+        let pi = depth_outer_pi(u0, omega, zeta).unwrap();
+        assert_poly(
+            &[1.0, u0 * pi.kp, u0 * pi.ki],
+            &[1.0, 2.0 * zeta * omega, omega * omega],
+        );
+    }
+
+    #[test]
+    fn feedback_linearisation_gains_place_the_poles() {
+        // Double integrator with PID: s³ + K_d s² + K_p s + K_i.
+        let (omega, zeta, alpha) = (0.8, 0.7, 2.0);
+        let g = feedback_linearisation_pid(omega, zeta, alpha);
+        assert_poly(&[1.0, g.kd, g.kp, g.ki], &target3(omega, zeta, alpha));
+    }
+
+    #[test]
+    fn impossible_specs_are_refused_with_the_bound() {
+        let e = pole_placement_pid_second_order(-1.4, 3.3, 5.2, 0.1, 0.8, 1.0)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("ω must exceed"), "{e}");
+        let e = pole_placement_pi_first_order(0.002, 2.0, 0.1, 0.7)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("ω must exceed"), "{e}");
+        let e = pole_placement_pid_integrator(0.75, 3.5, 0.05, 0.7, 1.0)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("ω must exceed"), "{e}");
+    }
+
+    #[test]
+    fn schedule_scales_with_the_inverse_square_of_speed() {
+        assert!((fin_schedule(2.0, 1.5, 0.75) - 8.0).abs() < 1e-12);
+    }
+}
