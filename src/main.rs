@@ -80,6 +80,21 @@ enum Command {
         #[arg(short, long)]
         output: Option<PathBuf>,
     },
+    /// The evaluation cases: record and fit each changed vehicle, compare nominal and auto-tuned gains on it
+    Evaluate {
+        /// Which cases: all, or a list such as 1,3 (1 mass, 2 mass without propeller saturation, 3 elevator lift, 4 rudder lift)
+        #[arg(long, default_value = "all")]
+        cases: String,
+        /// Folder for the logs, fits, evaluate.csv and results.md
+        #[arg(short, long, default_value = "logs/evaluate")]
+        output: PathBuf,
+        /// Design spec (TOML) used for every fit
+        #[arg(long)]
+        spec: Option<PathBuf>,
+        /// Random seed of the recordings
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
     /// The whole job: segment, estimate, tune, verify, and write everything into one folder
     Fit {
         #[command(flatten)]
@@ -256,6 +271,53 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             tune,
             output,
         } => cmd_fit(&input, &tune, output),
+        Command::Evaluate {
+            cases,
+            output,
+            spec,
+            seed,
+        } => {
+            let started = std::time::Instant::now();
+            let spec = match &spec {
+                Some(p) => lolo_id::tune::spec::Spec::load(p)?,
+                None => lolo_id::tune::spec::Spec::default(),
+            };
+            let opts = lolo_id::evaluate::EvaluateOptions {
+                cases: lolo_id::evaluate::parse_cases(&cases)?,
+                dir: output.clone(),
+                spec,
+                seed,
+            };
+            let rows = lolo_id::evaluate::evaluate(&opts, |s| eprintln!("evaluate: {s}"))?;
+            let table = lolo_id::evaluate::table(&rows);
+            print!("{table}");
+            rep::write_atomic(
+                &output.join("evaluate.csv"),
+                &lolo_id::evaluate::csv(&rows)?,
+            )?;
+            let md = format!(
+                "# Evaluation cases\n\nProduced by `lolo-id evaluate --cases {cases} --seed {seed}` (lolo-id {}).\n\n\
+                 nISE = ∫(y − y_ref)²dt / ∫(y_ref − r)²dt of the reference step on the changed truth vehicle against the\n\
+                 design's reference response (the auto-tuned design on the changed vehicle's identified linear model).\n\n{table}",
+                env!("CARGO_PKG_VERSION")
+            );
+            rep::write_atomic(&output.join("results.md"), md.as_bytes())?;
+            println!(
+                "wrote {} and {} in {:.1} s",
+                output.join("evaluate.csv").display(),
+                output.join("results.md").display(),
+                started.elapsed().as_secs_f64()
+            );
+            let missed = rows
+                .iter()
+                .filter(|r| !r.verdict.starts_with("met"))
+                .count();
+            Ok(if missed == 0 {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(2)
+            })
+        }
     }
 }
 

@@ -139,17 +139,27 @@ impl Response {
     }
 
     /// Normalised ISE against a reference response on the same time grid:
-    /// ∫(y − y_ref)² dt / ∫Δr² dt, the mean squared deviation as a fraction of the squared step.
+    /// ∫(y − y_ref)² dt / ∫(y_ref − r)² dt, the squared deviation from the reference response as
+    /// a fraction of the reference's own squared tracking error (its transient). 0 is a perfect
+    /// match; 1 means the deviation is as large as the whole reference transient.
     pub fn normalised_ise(&self, reference: &Response) -> f64 {
-        let d = self.reference - self.y0;
         let n = self.y.len().min(reference.y.len());
-        if n == 0 || d == 0.0 {
+        if n == 0 {
             return f64::NAN;
         }
+        // Both measured from their own starting point, towards the same step.
+        let step = reference.reference - reference.y0;
         let e: f64 = (0..n)
             .map(|k| ((self.y[k] - self.y0) - (reference.y[k] - reference.y0)).powi(2))
             .sum();
-        e / (n as f64 * d * d)
+        let r: f64 = (0..n)
+            .map(|k| ((reference.y[k] - reference.y0) - step).powi(2))
+            .sum();
+        if r > 0.0 {
+            e / r
+        } else {
+            f64::NAN
+        }
     }
 }
 

@@ -25,7 +25,7 @@ use spec::Spec;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Verification {
     pub metrics: StepMetrics,
-    /// ∫(y − y_ref)²dt / ∫Δr²dt against the design's reference response.
+    /// ∫(y − y_ref)²dt / ∫(y_ref − r)²dt against the design's reference response.
     #[serde(with = "crate::ident::models::nan_as_null")]
     pub normalised_ise: f64,
     #[serde(skip)]

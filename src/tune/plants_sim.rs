@@ -134,45 +134,62 @@ impl Plant for NonlinearPlant {
     }
 }
 
-/// The design's linear models (no actuator dynamics, no saturation): what the design promises.
-/// Deviations from the operating point: u̇ = (K(n − n0) − (u − u0))/T; a2θ̈ + a1θ̇ + θ = Kδe,
-/// ż = −u0θ; Tṙ + r = Kδr, ψ̇ = r.
+/// The identified linear models with the identified actuator dynamics, unsaturated: the
+/// response the design predicts for the vehicle it was designed on (its reference). Deviations
+/// from the operating point: u̇ = (K(n − n0) − (u − u0))/T; a2θ̈ + a1θ̇ + θ = Kδe;
+/// ż = −u0θ + w with the linearised heave model ẇ = θ1w + θ3u0q + θ4u0²δe where it exists;
+/// Tṙ + r = Kδr, ψ̇ = r; propellers ṅ = (n_ref − n)/τ_n, fins seed 2.33.
 pub struct LinearPlant {
     speed: Option<(f64, f64, f64)>,
     pitch: Option<(f64, f64, f64)>,
     heading: Option<(f64, f64)>,
+    heave: Option<Vec<f64>>,
+    act: Actuators,
     u_op: f64,
     n_op: f64,
     u0: f64,
     u: f64,
+    w: f64,
     q: f64,
     theta: f64,
     z: f64,
     r: f64,
     psi: f64,
+    n: f64,
+    de: [f64; 2],
+    dr: [f64; 2],
 }
 
 impl LinearPlant {
     pub fn new(p: &Plants, u_start: f64, depth_m: f64) -> LinearPlant {
         let sp = p.speed.as_ref().ok();
         let (u_op, n_op) = sp.map(|s| (s.u0, s.n0_rpm)).unwrap_or((u_start, 0.0));
-        // Start at the steady state of u_start on the linear speed model.
         let n_start = sp.map(|s| n_op + (u_start - u_op) / s.k).unwrap_or(0.0);
-        let _ = n_start;
         LinearPlant {
             speed: sp.map(|s| (s.k, s.t_s, s.u0)),
             pitch: p.pitch.as_ref().ok().map(|s| (s.k, s.a1, s.a2)),
             heading: p.heading.as_ref().ok().map(|s| (s.k, s.t_s)),
+            heave: p.nonlinear.heave.clone(),
+            act: p.actuators.clone(),
             u_op,
             n_op,
             u0: u_start,
             u: u_start,
+            w: 0.0,
             q: 0.0,
             theta: 0.0,
             z: depth_m,
             r: 0.0,
             psi: 0.0,
+            n: n_start,
+            de: [0.0; 2],
+            dr: [0.0; 2],
         }
+    }
+
+    fn servo(a: &Actuators, s: &mut [f64; 2], reference: f64, h: f64) {
+        s[1] += h * (-s[1] + a.fin_k * (reference - s[0])) / a.fin_tau_s;
+        s[0] += h * s[1];
     }
 }
 
@@ -191,21 +208,30 @@ impl Plant for LinearPlant {
     fn advance(&mut self, cmd: &Command, dt: f64) {
         let steps = (dt / 0.005).round().max(1.0) as usize;
         let h = dt / steps as f64;
+        let a = self.act.clone();
         for _ in 0..steps {
+            self.n += h * (0.5 * (cmd.n1_rpm + cmd.n2_rpm) - self.n) / a.propeller_tau_s;
+            Self::servo(&a, &mut self.de, cmd.elevator_rad, h);
+            Self::servo(&a, &mut self.dr, cmd.rudder_rad, h);
             if let Some((k, t, _)) = self.speed {
-                let n = 0.5 * (cmd.n1_rpm + cmd.n2_rpm);
-                self.u += h * (k * (n - self.n_op) - (self.u - self.u_op)) / t;
+                self.u += h * (k * (self.n - self.n_op) - (self.u - self.u_op)) / t;
             }
             if let Some((k, a1, a2)) = self.pitch {
-                let qd = (k * cmd.elevator_rad - a1 * self.q - self.theta) / a2;
+                let qd = (k * self.de[0] - a1 * self.q - self.theta) / a2;
+                if let Some(th) = &self.heave {
+                    self.w += h
+                        * (th[0] * self.w
+                            + th[2] * self.u0 * self.q
+                            + th[3] * self.u0 * self.u0 * self.de[0]);
+                }
                 self.q += h * qd;
                 self.theta += h * self.q;
             }
             if let Some((k, t)) = self.heading {
-                self.r += h * (k * cmd.rudder_rad - self.r) / t;
+                self.r += h * (k * self.dr[0] - self.r) / t;
                 self.psi += h * self.r;
             }
-            self.z += h * (-self.u0 * self.theta);
+            self.z += h * (-self.u0 * self.theta + self.w);
         }
     }
 }
