@@ -305,7 +305,13 @@ pub fn tune_summary(t: &crate::tune::TuneResult) -> String {
                     }
                 )
             })
-            .unwrap_or_else(|| "-".into());
+            .unwrap_or_else(|| {
+                if l.name == "pitch" {
+                    "(inner loop of depth)".into()
+                } else {
+                    "-".into()
+                }
+            });
         let tr = l
             .on_truth
             .as_ref()
