@@ -46,6 +46,9 @@ pub struct CaseRow {
     pub tuned_rise_s: f64,
     pub reference_rise_s: f64,
     pub verdict: String,
+    /// The step responses (reference, nominal, auto-tuned), for the report.
+    #[serde(skip)]
+    pub responses: Vec<(String, crate::sim::steps::Response)>,
 }
 
 #[derive(Debug, Clone)]
@@ -134,6 +137,7 @@ pub fn evaluate(
                     tuned_rise_s: f64::NAN,
                     reference_rise_s: f64::NAN,
                     verdict: format!("no tuned gains: {}", l.refused.clone().unwrap_or_default()),
+                    responses: vec![],
                 });
                 continue;
             };
@@ -177,6 +181,17 @@ pub fn evaluate(
                 tuned_rise_s: tm.rise_time_s,
                 reference_rise_s: rm.rise_time_s,
                 verdict,
+                responses: [
+                    Some(("reference".to_string(), reference.clone())),
+                    Some(("nominal".to_string(), nom)),
+                    tuned
+                        .response
+                        .clone()
+                        .map(|r| ("auto-tuned".to_string(), r)),
+                ]
+                .into_iter()
+                .flatten()
+                .collect(),
             });
         }
     }

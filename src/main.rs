@@ -11,6 +11,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use lolo_id::pipeline::{self, Input};
 use lolo_id::record::{self, RecordOptions};
+use lolo_id::report::recording as report_rec;
 use lolo_id::report::{self as rep, tables};
 
 #[derive(Parser)]
@@ -69,6 +70,8 @@ enum Command {
         /// Models file to write; the table goes beside it as CSV [default: NAME.models.json beside the log]
         #[arg(short, long)]
         output: Option<PathBuf>,
+        #[command(flatten)]
+        report: ReportArgs,
     },
     /// Design the speed, pitch, depth and heading gains from a models file, check and write them
     Tune {
@@ -79,6 +82,8 @@ enum Command {
         /// Folder for gains.toml, gains.json and gains.ros2.yaml [default: beside the models file]
         #[arg(short, long)]
         output: Option<PathBuf>,
+        #[command(flatten)]
+        report: ReportArgs,
     },
     /// The evaluation cases: record and fit each changed vehicle, compare nominal and auto-tuned gains on it
     Evaluate {
@@ -94,6 +99,8 @@ enum Command {
         /// Random seed of the recordings
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        #[command(flatten)]
+        report: ReportArgs,
     },
     /// The whole job: segment, estimate, tune, verify, and write everything into one folder
     Fit {
@@ -104,7 +111,64 @@ enum Command {
         /// Output folder [default: beside the log, NAME.fit/]
         #[arg(short, long)]
         output: Option<PathBuf>,
+        #[command(flatten)]
+        report: ReportArgs,
     },
+}
+
+#[derive(clap::Args, Clone)]
+struct ReportArgs {
+    /// Do not write the Rerun report (report.rrd)
+    #[arg(long)]
+    no_rrd: bool,
+    /// Also open the report in the Rerun viewer (`rerun` on PATH)
+    #[arg(long)]
+    spawn: bool,
+    /// Also stream the report to a running Rerun viewer, at URL or the viewer's default
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = "")]
+    connect: Option<String>,
+}
+
+impl ReportArgs {
+    /// Writes the report to `file` (unless --no-rrd) and to the viewers asked for.
+    fn emit(
+        &self,
+        data: &report_rec::ReportData,
+        file: PathBuf,
+    ) -> anyhow::Result<Option<PathBuf>> {
+        let mut written = None;
+        if !self.no_rrd {
+            let t = std::time::Instant::now();
+            report_rec::write_report(data, &report_rec::Destination::File(file.clone()))
+                .with_context(|| format!("writing {}", file.display()))?;
+            if std::env::var_os("LOLO_ID_TIMING").is_some() {
+                eprintln!("timing: report {:.3} s", t.elapsed().as_secs_f64());
+            }
+            written = Some(file);
+        }
+        if self.spawn {
+            if !on_path("rerun") {
+                anyhow::bail!(
+                    "--spawn: no `rerun` viewer on PATH; install the one matching this lolo-id with \
+                     `pip install rerun-sdk=={v}` or `cargo install rerun-cli@{v} --locked`{}",
+                    written.as_ref().map(|p| format!(", then `rerun {}`", p.display())).unwrap_or_default(),
+                    v = report_rec::RERUN_VERSION
+                );
+            }
+            report_rec::write_report(data, &report_rec::Destination::Spawn)?;
+        }
+        if let Some(url) = &self.connect {
+            let url = (!url.is_empty()).then(|| url.clone());
+            report_rec::write_report(data, &report_rec::Destination::Connect(url))?;
+        }
+        Ok(written)
+    }
+}
+
+fn on_path(exe: &str) -> bool {
+    std::env::var_os("PATH")
+        .map(|p| std::env::split_paths(&p).any(|d| d.join(exe).is_file()))
+        .unwrap_or(false)
 }
 
 #[derive(clap::Args)]
@@ -231,6 +295,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             input,
             segments,
             output,
+            report,
         } => {
             let started = std::time::Instant::now();
             let (ds, segs, models) =
@@ -248,10 +313,20 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 .with_context(|| format!("writing {}", out.display()))?;
             rep::write_atomic(&csv_path, &tables::models_csv(&models)?)
                 .with_context(|| format!("writing {}", csv_path.display()))?;
+            let data = report_rec::ReportData {
+                title: format!("lolo-id estimate {}", ds.source),
+                dataset: Some(&ds),
+                segments: Some(&segs),
+                models: Some(&models),
+                ..Default::default()
+            };
+            let rrd = report.emit(&data, out.with_file_name("report.rrd"))?;
             println!(
-                "wrote {} and {} in {:.2} s",
+                "wrote {}, {}{} in {:.2} s",
                 out.display(),
                 csv_path.display(),
+                rrd.map(|p| format!(" and {}", p.display()))
+                    .unwrap_or_default(),
                 started.elapsed().as_secs_f64()
             );
             let failed = models.models.iter().filter(|m| m.error.is_some()).count();
@@ -265,17 +340,20 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             models,
             tune,
             output,
-        } => cmd_tune(&models, &tune, output),
+            report,
+        } => cmd_tune(&models, &tune, output, &report),
         Command::Fit {
             input,
             tune,
             output,
-        } => cmd_fit(&input, &tune, output),
+            report,
+        } => cmd_fit(&input, &tune, output, &report),
         Command::Evaluate {
             cases,
             output,
             spec,
             seed,
+            report,
         } => {
             let started = std::time::Instant::now();
             let spec = match &spec {
@@ -302,6 +380,25 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 env!("CARGO_PKG_VERSION")
             );
             rep::write_atomic(&output.join("results.md"), md.as_bytes())?;
+            let extra: Vec<report_rec::ExtraStep> = rows
+                .iter()
+                .flat_map(|r| {
+                    r.responses
+                        .iter()
+                        .map(move |(label, resp)| report_rec::ExtraStep {
+                            group: format!("case{}/{}", r.case, r.lp),
+                            label: label.clone(),
+                            response: resp,
+                        })
+                })
+                .collect();
+            let data = report_rec::ReportData {
+                title: format!("lolo-id evaluate --cases {cases}"),
+                extra_steps: extra,
+                notes_markdown: Some(md.clone()),
+                ..Default::default()
+            };
+            report.emit(&data, output.join("report.rrd"))?;
             println!(
                 "wrote {} and {} in {:.1} s",
                 output.join("evaluate.csv").display(),
@@ -325,6 +422,7 @@ fn cmd_tune(
     models_path: &std::path::Path,
     args: &TuneArgs,
     output: Option<PathBuf>,
+    report: &ReportArgs,
 ) -> anyhow::Result<ExitCode> {
     let text = std::fs::read_to_string(models_path)
         .with_context(|| format!("reading {}", models_path.display()))?;
@@ -347,7 +445,14 @@ fn cmd_tune(
             .unwrap_or(std::path::Path::new("."))
             .to_path_buf()
     });
-    let written = lolo_id::tune::output::write_gains(&dir, &t, &models, previous.as_ref())?;
+    let mut written = lolo_id::tune::output::write_gains(&dir, &t, &models, previous.as_ref())?;
+    let data = report_rec::ReportData {
+        title: format!("lolo-id tune {}", models_path.display()),
+        models: Some(&models),
+        tuned: Some(&t),
+        ..Default::default()
+    };
+    written.extend(report.emit(&data, dir.join("report.rrd"))?);
     println!(
         "wrote {}",
         written
@@ -367,11 +472,22 @@ fn cmd_fit(
     input: &InputArgs,
     args: &TuneArgs,
     output: Option<PathBuf>,
+    report: &ReportArgs,
 ) -> anyhow::Result<ExitCode> {
     let started = std::time::Instant::now();
     let (spec, previous) = args.load()?;
     let dir = output.unwrap_or_else(|| pipeline::default_fit_dir(&input.log[0]));
-    let run = pipeline::fit(&input.input(), &dir, &spec, previous.as_ref())?;
+    let mut run = pipeline::fit(&input.input(), &dir, &spec, previous.as_ref())?;
+    let data = report_rec::ReportData {
+        title: format!("lolo-id fit {}", run.dataset.source),
+        dataset: Some(&run.dataset),
+        segments: Some(&run.segments),
+        models: Some(&run.models),
+        tuned: Some(&run.tuned),
+        ..Default::default()
+    };
+    let rrd = report.emit(&data, dir.join("report.rrd"))?;
+    run.written.extend(rrd);
     let kinds: Vec<String> = run
         .segments
         .segments

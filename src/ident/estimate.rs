@@ -9,7 +9,8 @@ use super::dataset::{Dataset, Signal};
 use super::filter::zero_phase_lowpass;
 use super::linear;
 use super::models::{
-    Estimator, EstimatorResult, FitScores, ModelEstimate, Models, Param, MODELS_FORMAT_VERSION,
+    Estimator, EstimatorResult, FitScores, ModelEstimate, Models, Param, Trace,
+    MODELS_FORMAT_VERSION,
 };
 use super::regression::{
     fit_percent, instrumental_variables, least_squares, Estimate, RegressionError,
@@ -264,6 +265,7 @@ fn estimate_structure(
         chosen: None,
         error: None,
         notes: vec![],
+        traces: vec![],
     };
     let signals = st.signals();
     me.notes
@@ -339,14 +341,22 @@ fn estimate_structure(
         }
     }
     let mut fold_fits: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
+    // Held-out simulations, kept for the report: (estimator, piece, simulated).
+    let mut heldout_sims: Vec<(Estimator, &Piece, Vec<f64>)> = Vec::new();
     for (train, val) in &folds {
         if let Ok((l, i)) = fit_pieces(st, train, Some(&reference)) {
             if let Some(f) = fit_on(st, &l.theta, val) {
                 fold_fits.entry("LS").or_default().push(f);
             }
-            if let Some(i) = i {
+            if let Some(i) = &i {
                 if let Some(f) = fit_on(st, &i.theta, val) {
                     fold_fits.entry("IV").or_default().push(f);
+                }
+            }
+            for p in val {
+                heldout_sims.push((Estimator::LS, p, st.simulate(&l.theta, p)));
+                if let Some(i) = &i {
+                    heldout_sims.push((Estimator::IV, p, st.simulate(&i.theta, p)));
                 }
             }
         }
@@ -377,6 +387,28 @@ fn estimate_structure(
         );
     }
     me.chosen = choose(&me.results);
+    // Traces for the report: the chosen model on all its data, and the fold models on the data
+    // each did not see.
+    if let Some(r) = me.chosen_result() {
+        let theta: Vec<f64> = r.params.iter().map(|p| p.value).collect();
+        let chosen = r.estimator;
+        let trace = |p: &Piece, simulated: Vec<f64>, heldout: bool| Trace {
+            segment: p.segment,
+            t0_s: ds.t(p.start),
+            dt_s: st.period(ds.h()),
+            measured: st.measured(p),
+            simulated,
+            heldout,
+        };
+        for p in &all {
+            me.traces.push(trace(p, st.simulate(&theta, p), false));
+        }
+        for (e, p, sim) in heldout_sims {
+            if e == chosen {
+                me.traces.push(trace(p, sim, true));
+            }
+        }
+    }
     me
 }
 

@@ -103,6 +103,23 @@ pub struct ModelEstimate {
     pub error: Option<String>,
     #[serde(default)]
     pub notes: Vec<String>,
+    /// Measured and simulated outputs per maneuver piece (for the report; not written to
+    /// models.json).
+    #[serde(skip)]
+    pub traces: Vec<Trace>,
+}
+
+/// A model's simulated output beside the measured one on a piece of a maneuver.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Trace {
+    pub segment: usize,
+    /// Time of the first sample, s from the dataset's start, and the sample period.
+    pub t0_s: f64,
+    pub dt_s: f64,
+    pub measured: Vec<f64>,
+    pub simulated: Vec<f64>,
+    /// Simulated by a model that did not see this data (cross-validation).
+    pub heldout: bool,
 }
 
 impl ModelEstimate {

@@ -1,5 +1,6 @@
 //! What a person reads: terminal tables, CSV, and the files written (atomically).
 
+pub mod recording;
 pub mod tables;
 
 use std::io::Write;

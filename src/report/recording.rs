@@ -1,0 +1,557 @@
+//! The Rerun recording (`report.rrd`): what a person looks at to judge a fit. Only this module
+//! knows Rerun exists; it logs plain data the stages produced. Entity paths read like a table
+//! of contents:
+//!
+//! | path | what |
+//! |---|---|
+//! | `/signals/{propellers,fins,velocity,rates,attitude,depth,position}` | the raw signals on the log's time (`log_time`), one series per signal (commands and feedback together), deg and deg/s for angles |
+//! | `/signals/maneuver` | the active maneuver kind (0 none, 1 speed, 2 pitch, 3 yaw, 4 differential), and its start/end as text |
+//! | `/models/<model>/maneuver_<i>/estimation` (measured, simulated, residual) and `…/heldout` | measured against simulated output, on estimation and held-out data |
+//! | `/fit/{estimation,heldout}` | the Fit scores as bar charts (the order is in `/tables/fit`) |
+//! | `/tables/{models,fit,gains,warnings}` | markdown tables: parameters ± σ, Fit, gains with margins, warnings |
+//! | `/steps/<loop>/{reference,model,truth,nominal}` and `/steps/<loop>/command/…` | closed-loop reference steps on their own timeline (`step_time`) |
+//! | `/world/track`, `/world/vehicle/hull` | the 3D track (NED) and a LoLo-sized box oriented by the attitude |
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use rerun::blueprint::{
+    Blueprint, BlueprintActivation, Grid, Spatial3DView, Tabs, TextDocumentView, TimeSeriesView,
+    Vertical,
+};
+use rerun::{RecordingStream, RecordingStreamBuilder, TimeColumn};
+
+use crate::ident::models::Models;
+use crate::ident::segment::Segments;
+use crate::ident::{Dataset, Signal};
+use crate::sim::steps::Response;
+use crate::sim::ManeuverKind;
+use crate::tune::TuneResult;
+
+/// Where the recording goes.
+#[derive(Debug, Clone)]
+pub enum Destination {
+    File(PathBuf),
+    /// Spawn a viewer (`rerun` on PATH).
+    Spawn,
+    /// Stream to a running viewer (its gRPC URL, or the default).
+    Connect(Option<String>),
+}
+
+/// Extra step responses to show (the nominal gains in `evaluate`), by loop and label.
+pub struct ExtraStep<'a> {
+    pub group: String,
+    pub label: String,
+    pub response: &'a Response,
+}
+
+/// Everything a report can show; each part is optional.
+#[derive(Default)]
+pub struct ReportData<'a> {
+    pub title: String,
+    pub dataset: Option<&'a Dataset>,
+    pub segments: Option<&'a Segments>,
+    pub models: Option<&'a Models>,
+    pub tuned: Option<&'a TuneResult>,
+    pub extra_steps: Vec<ExtraStep<'a>>,
+    pub notes_markdown: Option<String>,
+}
+
+/// LoLo's hull: 3.74 m × 1.05 m × 0.60 m (VEHICLE.md §1).
+const HULL_HALF_SIZES: [f32; 3] = [1.87, 0.525, 0.30];
+
+type Res<T> = Result<T, rerun::RecordingStreamError>;
+
+fn series(rec: &RecordingStream, path: &str, t: &[f64], v: &[f64]) -> anyhow::Result<()> {
+    // NaN (gaps) are left out: the plot shows the gap.
+    let every = if t.len() > 1 {
+        keep_every(t[1] - t[0])
+    } else {
+        1
+    };
+    let (tt, vv): (Vec<f64>, Vec<f64>) = t
+        .iter()
+        .zip(v)
+        .step_by(every)
+        .filter(|(_, v)| v.is_finite())
+        .map(|(a, b)| (*a, *b))
+        .unzip();
+    if tt.is_empty() {
+        return Ok(());
+    }
+    rec.send_columns(
+        path,
+        [TimeColumn::new_duration_secs("log_time", tt)],
+        rerun::Scalars::new(vv).columns_of_unit_batches()?,
+    )?;
+    Ok(())
+}
+
+/// The report shows signals at most at this rate (every k-th sample): a person looking at a
+/// 15-minute log sees nothing more at 20 Hz, and the recording stays a few MB.
+const DISPLAY_RATE_HZ: f64 = 10.0;
+
+fn keep_every(dt_s: f64) -> usize {
+    ((1.0 / DISPLAY_RATE_HZ) / dt_s).round().max(1.0) as usize
+}
+
+/// Several series on one entity (one row per time, one scalar per series): far fewer rows than
+/// one entity per series, which keeps the recording small. NaN marks a gap.
+fn multi_series(
+    rec: &RecordingStream,
+    path: &str,
+    t: &[f64],
+    columns: &[Vec<f64>],
+    names: &[String],
+) -> anyhow::Result<()> {
+    if t.is_empty() || columns.is_empty() {
+        return Ok(());
+    }
+    let m = columns.len();
+    let n = t
+        .len()
+        .min(columns.iter().map(|c| c.len()).min().unwrap_or(0));
+    let every = if n > 1 { keep_every(t[1] - t[0]) } else { 1 };
+    let rows: Vec<usize> = (0..n).step_by(every).collect();
+    let mut flat = Vec::with_capacity(rows.len() * m);
+    for &k in &rows {
+        for c in columns {
+            flat.push(c[k]);
+        }
+    }
+    rec.send_columns(
+        path,
+        [TimeColumn::new_duration_secs(
+            "log_time",
+            rows.iter().map(|&k| t[k]).collect::<Vec<_>>(),
+        )],
+        rerun::Scalars::new(flat).columns(std::iter::repeat_n(m, rows.len()))?,
+    )?;
+    rec.log_static(path, &rerun::SeriesLines::new().with_names(names.to_vec()))?;
+    Ok(())
+}
+
+fn step_series(rec: &RecordingStream, path: &str, t: &[f64], v: &[f64]) -> anyhow::Result<()> {
+    if t.is_empty() {
+        return Ok(());
+    }
+    rec.send_columns(
+        path,
+        [TimeColumn::new_duration_secs("step_time", t.to_vec())],
+        rerun::Scalars::new(v.to_vec()).columns_of_unit_batches()?,
+    )?;
+    Ok(())
+}
+
+fn kind_code(k: ManeuverKind) -> f64 {
+    match k {
+        ManeuverKind::Hold => 0.0,
+        ManeuverKind::Speed => 1.0,
+        ManeuverKind::Pitch => 2.0,
+        ManeuverKind::Yaw => 3.0,
+        ManeuverKind::Differential => 4.0,
+    }
+}
+
+/// Where a signal goes, and its scale to the unit shown.
+fn signal_path(s: Signal) -> (&'static str, f64) {
+    let deg = 180.0 / std::f64::consts::PI;
+    match s {
+        Signal::N1Cmd | Signal::N2Cmd | Signal::N1 | Signal::N2 => ("propellers", 1.0),
+        Signal::RudderCmd | Signal::ElevatorCmd | Signal::Rudder | Signal::Elevator => {
+            ("fins", deg)
+        }
+        Signal::U | Signal::V | Signal::W => ("velocity", 1.0),
+        Signal::P | Signal::Q | Signal::R => ("rates", deg),
+        Signal::Phi | Signal::Theta | Signal::Psi => ("attitude", deg),
+        Signal::Z => ("depth", 1.0),
+        Signal::X | Signal::Y => ("position", 1.0),
+    }
+}
+
+fn log_signals(rec: &RecordingStream, ds: &Dataset, segs: Option<&Segments>) -> anyhow::Result<()> {
+    let t: Vec<f64> = (0..ds.len).map(|k| ds.t(k)).collect();
+    let mut groups: BTreeMap<&str, (Vec<Vec<f64>>, Vec<String>)> = BTreeMap::new();
+    for (s, v) in &ds.signals {
+        let (group, scale) = signal_path(*s);
+        let unit = match s.unit() {
+            "rad" => "deg",
+            "rad/s" => "deg/s",
+            u => u,
+        };
+        let g = groups.entry(group).or_default();
+        g.0.push(v.iter().map(|x| x * scale).collect());
+        g.1.push(format!("{} [{unit}]", s.name()));
+    }
+    for (group, (cols, names)) in &groups {
+        multi_series(rec, &format!("/signals/{group}"), &t, cols, names)?;
+    }
+    if let Some(segs) = segs {
+        let mut kind = vec![0.0; ds.len];
+        for g in &segs.segments {
+            for k in ds.index(g.start_s)..=ds.index(g.end_s) {
+                kind[k] = kind_code(g.kind);
+            }
+            for (at, what) in [(g.start_s, "starts"), (g.end_s, "ends")] {
+                rec.set_duration_secs("log_time", at);
+                rec.log(
+                    "/signals/maneuver/events",
+                    &rerun::TextLog::new(format!(
+                        "{} maneuver {} {what}: {}",
+                        g.kind.as_str(),
+                        g.index,
+                        g.name
+                    )),
+                )?;
+            }
+        }
+        rec.reset_time();
+        series(rec, "/signals/maneuver", &t, &kind)?;
+        rec.log_static(
+            "/signals/maneuver",
+            &rerun::SeriesLines::new()
+                .with_names(["maneuver (1 speed, 2 pitch, 3 yaw, 4 differential)"]),
+        )?;
+    }
+    // The 3D track, and the hull oriented by the attitude (every 0.5 s).
+    if let (Some(x), Some(y), Some(z)) = (ds.get(Signal::X), ds.get(Signal::Y), ds.get(Signal::Z)) {
+        rec.log_static("/world", &rerun::ViewCoordinates::FRD())?;
+        let pts: Vec<[f32; 3]> = (0..ds.len)
+            .filter(|&k| x[k].is_finite() && y[k].is_finite() && z[k].is_finite())
+            .map(|k| [x[k] as f32, y[k] as f32, z[k] as f32])
+            .collect();
+        rec.log_static(
+            "/world/track",
+            &rerun::LineStrips3D::new([pts]).with_radii([0.05]),
+        )?;
+        rec.log_static(
+            "/world/vehicle/hull",
+            &rerun::Boxes3D::from_half_sizes([HULL_HALF_SIZES])
+                .with_colors([rerun::Color::from_rgb(240, 170, 30)]),
+        )?;
+        let (phi, theta, psi) = (
+            ds.get(Signal::Phi),
+            ds.get(Signal::Theta),
+            ds.get(Signal::Psi),
+        );
+        let every = (ds.rate_hz / 2.0).round().max(1.0) as usize;
+        for k in (0..ds.len).step_by(every) {
+            if !(x[k].is_finite() && y[k].is_finite() && z[k].is_finite()) {
+                continue;
+            }
+            let a = |s: Option<&[f64]>| s.map(|v| v[k]).filter(|v| v.is_finite()).unwrap_or(0.0);
+            let q = crate::log::lolo::quaternion_from_euler(a(phi), a(theta), a(psi));
+            rec.set_duration_secs("log_time", ds.t(k));
+            rec.log(
+                "/world/vehicle",
+                &rerun::Transform3D::from_translation([x[k] as f32, y[k] as f32, z[k] as f32])
+                    .with_quaternion(rerun::Quaternion::from_xyzw([
+                        q[0] as f32,
+                        q[1] as f32,
+                        q[2] as f32,
+                        q[3] as f32,
+                    ])),
+            )?;
+        }
+        rec.reset_time();
+    }
+    Ok(())
+}
+
+fn log_models(rec: &RecordingStream, m: &Models) -> anyhow::Result<()> {
+    let mut names = Vec::new();
+    let mut est = Vec::new();
+    let mut held = Vec::new();
+    for me in &m.models {
+        for tr in &me.traces {
+            let base = format!("/models/{}/maneuver_{}", me.model, tr.segment);
+            let t: Vec<f64> = (0..tr.measured.len())
+                .map(|k| tr.t0_s + k as f64 * tr.dt_s)
+                .collect();
+            let n = tr.simulated.len().min(t.len());
+            if tr.heldout {
+                series(rec, &format!("{base}/heldout"), &t[..n], &tr.simulated[..n])?;
+            } else {
+                let res: Vec<f64> = (0..n).map(|k| tr.measured[k] - tr.simulated[k]).collect();
+                multi_series(
+                    rec,
+                    &format!("{base}/estimation"),
+                    &t[..n],
+                    &[tr.measured[..n].to_vec(), tr.simulated[..n].to_vec(), res],
+                    &[
+                        format!("{} measured", me.output),
+                        format!("{} simulated", me.output),
+                        "residual".into(),
+                    ],
+                )?;
+            }
+        }
+        if let Some(r) = me.chosen_result() {
+            names.push(me.model.clone());
+            est.push(r.fit.estimation.unwrap_or(0.0).max(0.0));
+            held.push(r.fit.heldout_mean.unwrap_or(0.0).max(0.0));
+        }
+    }
+    rec.log_static("/fit/estimation", &rerun::BarChart::new(est.clone()))?;
+    rec.log_static("/fit/heldout", &rerun::BarChart::new(held.clone()))?;
+    let mut fit =
+        String::from("# Fit %\n\n| # | model | estimation | held-out |\n|---|---|---|---|\n");
+    for (i, n) in names.iter().enumerate() {
+        fit.push_str(&format!("| {i} | {n} | {:.1} | {:.1} |\n", est[i], held[i]));
+    }
+    rec.log_static(
+        "/tables/fit",
+        &rerun::TextDocument::new(fit).with_media_type(rerun::MediaType::markdown()),
+    )?;
+    let table = format!("# Models\n\n```\n{}```\n", super::tables::models_table(m));
+    rec.log_static(
+        "/tables/models",
+        &rerun::TextDocument::new(table).with_media_type(rerun::MediaType::markdown()),
+    )?;
+    Ok(())
+}
+
+fn log_response(
+    rec: &RecordingStream,
+    group: &str,
+    label: &str,
+    r: &Response,
+) -> anyhow::Result<()> {
+    let base = format!("/steps/{group}");
+    let scale = if group.ends_with("heading") {
+        180.0 / std::f64::consts::PI
+    } else {
+        1.0
+    };
+    let y: Vec<f64> = r.y.iter().map(|v| (v - r.y0) * scale).collect();
+    step_series(rec, &format!("{base}/{label}"), &r.t_s, &y)?;
+    let c: Vec<f64> = r
+        .command
+        .iter()
+        .map(|v| {
+            if group.ends_with("speed") {
+                *v
+            } else {
+                v.to_degrees()
+            }
+        })
+        .collect();
+    step_series(rec, &format!("{base}/command/{label}"), &r.t_s, &c)?;
+    Ok(())
+}
+
+fn log_tuning(rec: &RecordingStream, t: &TuneResult) -> anyhow::Result<()> {
+    for l in &t.loops {
+        if let Some(r) = &l.reference {
+            log_response(rec, &l.name, "reference", r)?;
+        }
+        if let Some(r) = l.on_model.as_ref().and_then(|v| v.response.as_ref()) {
+            log_response(rec, &l.name, "model", r)?;
+        }
+        if let Some(r) = l.on_truth.as_ref().and_then(|v| v.response.as_ref()) {
+            log_response(rec, &l.name, "truth", r)?;
+        }
+    }
+    let mut md = String::from("# Gains\n\n| loop | kp | ki | kd | ω rad/s | ζ | α | GM dB | PM ° | DM s | model |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
+    let mut warn = String::from("# Warnings and refusals\n\n");
+    for l in &t.loops {
+        match (&l.refused, l.parallel, l.margins) {
+            (Some(why), _, _) => {
+                md.push_str(&format!(
+                    "| {} | **no gains** | | | | | | | | | |\n",
+                    l.name
+                ));
+                warn.push_str(&format!("- **{}**: {why}\n", l.name));
+            }
+            (None, Some(p), m) => {
+                let m = m.unwrap_or(crate::tune::margins::Margins {
+                    gain_margin_db: f64::NAN,
+                    phase_margin_deg: f64::NAN,
+                    delay_margin_s: f64::NAN,
+                    crossover_rad_s: f64::NAN,
+                });
+                md.push_str(&format!(
+                    "| {} | {:.4} | {:.4} | {:.4} | {:.3} | {:.2} | {:.2} | {:.1} | {:.0} | {:.2} | {} |\n",
+                    l.name,
+                    p.kp,
+                    p.ki,
+                    p.kd,
+                    l.omega,
+                    l.zeta,
+                    l.alpha,
+                    m.gain_margin_db,
+                    m.phase_margin_deg,
+                    m.delay_margin_s,
+                    l.model.as_ref().map(|p| format!("{} ({})", p.model, p.estimator)).unwrap_or_default()
+                ));
+            }
+            _ => {}
+        }
+        for w in &l.warnings {
+            warn.push_str(&format!("- {w}\n"));
+        }
+    }
+    md.push_str(&format!("\nSchedule: {}\n", t.schedule_law));
+    rec.log_static(
+        "/tables/gains",
+        &rerun::TextDocument::new(md).with_media_type(rerun::MediaType::markdown()),
+    )?;
+    rec.log_static(
+        "/tables/warnings",
+        &rerun::TextDocument::new(warn).with_media_type(rerun::MediaType::markdown()),
+    )?;
+    Ok(())
+}
+
+fn blueprint(data: &ReportData) -> Blueprint {
+    let mut tabs: Vec<rerun::blueprint::ContainerLike> = Vec::new();
+    if data.dataset.is_some() {
+        tabs.push(
+            Vertical::new([
+                TimeSeriesView::new("Propellers: commands and feedback (RPM)")
+                    .with_origin("/signals/propellers")
+                    .into(),
+                TimeSeriesView::new("Fins: commands and feedback (deg)")
+                    .with_origin("/signals/fins")
+                    .into(),
+                TimeSeriesView::new("Velocity (m/s)")
+                    .with_origin("/signals/velocity")
+                    .into(),
+                TimeSeriesView::new("Attitude (deg) and rates (deg/s)")
+                    .with_contents(["/signals/attitude/**", "/signals/rates/**"])
+                    .into(),
+                TimeSeriesView::new("Depth (m) and maneuvers")
+                    .with_contents(["/signals/depth/**", "/signals/maneuver"])
+                    .into(),
+            ])
+            .with_name("Signals")
+            .into(),
+        );
+    }
+    if let Some(m) = data.models {
+        let mut views: Vec<rerun::blueprint::ContainerLike> = m
+            .models
+            .iter()
+            .filter(|me| !me.traces.is_empty())
+            .map(|me| {
+                TimeSeriesView::new(format!(
+                    "{} ({}): measured, simulated, held out",
+                    me.model, me.output
+                ))
+                .with_origin(format!("/models/{}", me.model))
+                .into()
+            })
+            .collect();
+        views.push(
+            rerun::blueprint::BarChartView::new("Fit % held out")
+                .with_origin("/fit/heldout")
+                .into(),
+        );
+        tabs.push(Grid::new(views).with_name("Models").into());
+    }
+    tabs.push(
+        Grid::new([
+            TextDocumentView::new("Models")
+                .with_origin("/tables/models")
+                .into(),
+            TextDocumentView::new("Fit")
+                .with_origin("/tables/fit")
+                .into(),
+            TextDocumentView::new("Gains")
+                .with_origin("/tables/gains")
+                .into(),
+            TextDocumentView::new("Warnings")
+                .with_origin("/tables/warnings")
+                .into(),
+        ])
+        .with_name("Tables")
+        .into(),
+    );
+    if data.tuned.is_some() || !data.extra_steps.is_empty() {
+        let mut groups: Vec<String> = data
+            .tuned
+            .map(|t| {
+                t.loops
+                    .iter()
+                    .filter(|l| l.reference.is_some())
+                    .map(|l| l.name.clone())
+                    .collect()
+            })
+            .unwrap_or_default();
+        for e in &data.extra_steps {
+            if !groups.contains(&e.group) {
+                groups.push(e.group.clone());
+            }
+        }
+        let views: Vec<rerun::blueprint::ContainerLike> = groups
+            .iter()
+            .map(|g| {
+                TimeSeriesView::new(format!("{g} step"))
+                    .with_origin(format!("/steps/{g}"))
+                    .into()
+            })
+            .collect();
+        tabs.push(Grid::new(views).with_name("Steps").into());
+    }
+    if data.dataset.is_some() {
+        tabs.push(Spatial3DView::new("Track").with_origin("/world").into());
+    }
+    Blueprint::new(Tabs::new(tabs))
+}
+
+/// Logs the report to an open recording.
+pub fn log_report(rec: &RecordingStream, data: &ReportData) -> anyhow::Result<()> {
+    blueprint(data).send(rec, BlueprintActivation::default())?;
+    if let Some(ds) = data.dataset {
+        log_signals(rec, ds, data.segments)?;
+    }
+    if let Some(m) = data.models {
+        log_models(rec, m)?;
+    }
+    if let Some(t) = data.tuned {
+        log_tuning(rec, t)?;
+    }
+    for e in &data.extra_steps {
+        log_response(rec, &e.group, &e.label, e.response)?;
+    }
+    if let Some(n) = &data.notes_markdown {
+        rec.log_static(
+            "/tables/notes",
+            &rerun::TextDocument::new(n.clone()).with_media_type(rerun::MediaType::markdown()),
+        )?;
+    }
+    Ok(())
+}
+
+/// Opens the destination and writes the report.
+pub fn write_report(data: &ReportData, dest: &Destination) -> anyhow::Result<()> {
+    let builder = RecordingStreamBuilder::new("lolo-id").recording_name(data.title.clone());
+    let rec: Res<RecordingStream> = match dest {
+        Destination::File(p) => {
+            if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+                std::fs::create_dir_all(dir)?;
+            }
+            builder.save(p)
+        }
+        Destination::Spawn => builder.spawn(),
+        Destination::Connect(url) => match url {
+            Some(u) => builder.connect_grpc_opts(u.clone()),
+            None => builder.connect_grpc(),
+        },
+    };
+    let rec = rec.map_err(|e| match dest {
+        Destination::Spawn => anyhow::anyhow!(
+            "could not start the Rerun viewer ({e}); install it with `pip install rerun-sdk=={}` or \
+             `cargo install rerun-cli@{} --locked`, or write the report to a file (the default) and open it later",
+            RERUN_VERSION,
+            RERUN_VERSION
+        ),
+        _ => anyhow::anyhow!("opening the Rerun recording: {e}"),
+    })?;
+    log_report(&rec, data)?;
+    rec.flush_blocking()?;
+    Ok(())
+}
+
+/// The Rerun version the reports are written with (the viewer should match).
+pub const RERUN_VERSION: &str = "0.36.3";
