@@ -46,6 +46,31 @@ fn column_norms(phi: &DMatrix<f64>, names: &[&str]) -> Result<Vec<f64>, Regressi
     Ok(norms)
 }
 
+/// The estimate in the original units, from the one of the column-scaled problem
+/// (θ_j = θs_j/s_j, cov_jk = covs_jk/(s_j s_k)).
+fn unscaled(
+    theta_s: &DVector<f64>,
+    cov_s: &DMatrix<f64>,
+    norms: &[f64],
+    sigma2: f64,
+    condition: f64,
+    n: usize,
+) -> Estimate {
+    let p = norms.len();
+    Estimate {
+        theta: (0..p).map(|j| theta_s[j] / norms[j]).collect(),
+        std_err: (0..p)
+            .map(|j| cov_s[(j, j)].max(0.0).sqrt() / norms[j])
+            .collect(),
+        cov: (0..p * p)
+            .map(|i| cov_s[(i / p, i % p)] / (norms[i / p] * norms[i % p]))
+            .collect(),
+        sigma2,
+        condition,
+        n,
+    }
+}
+
 /// Condition number of an upper-triangular R (that of Φ = QR), from its singular values.
 fn condition_of(r: &DMatrix<f64>) -> f64 {
     let sv = r.singular_values();
@@ -99,18 +124,7 @@ pub fn least_squares(
         },
     )?;
     let cov_s = &r_inv * r_inv.transpose() * sigma2;
-    Ok(Estimate {
-        theta: (0..p).map(|j| theta_s[j] / norms[j]).collect(),
-        std_err: (0..p)
-            .map(|j| cov_s[(j, j)].max(0.0).sqrt() / norms[j])
-            .collect(),
-        cov: (0..p * p)
-            .map(|i| cov_s[(i / p, i % p)] / (norms[i / p] * norms[i % p]))
-            .collect(),
-        sigma2,
-        condition,
-        n,
-    })
+    Ok(unscaled(&theta_s, &cov_s, &norms, sigma2, condition, n))
 }
 
 /// Instrumental variables θ = (ZᵀΦ)⁻¹Zᵀy (seed 2.47, Ljung 1999 §7.6) with the instruments Z
@@ -154,18 +168,7 @@ pub fn instrumental_variables(
         .try_inverse()
         .ok_or(RegressionError::SingularInstruments)?;
     let cov_s = &inv * (zs.transpose() * &zs) * inv.transpose() * sigma2;
-    Ok(Estimate {
-        theta: (0..p).map(|j| theta_s[j] / norms[j]).collect(),
-        std_err: (0..p)
-            .map(|j| cov_s[(j, j)].max(0.0).sqrt() / norms[j])
-            .collect(),
-        cov: (0..p * p)
-            .map(|i| cov_s[(i / p, i % p)] / (norms[i / p] * norms[i % p]))
-            .collect(),
-        sigma2,
-        condition,
-        n,
-    })
+    Ok(unscaled(&theta_s, &cov_s, &norms, sigma2, condition, n))
 }
 
 /// Fit in percent (seed eq. 2.42): 100·(1 − ‖y − ŷ‖/‖y − mean(y)‖). Samples where either is

@@ -10,6 +10,23 @@ fn sq(x: f64) -> f64 {
     x.abs() * x
 }
 
+/// One semi-implicit Euler step of the seed 2.33 servo, δ̈ = (−δ̇ + k(δ_ref − δ))/τ; `limited`
+/// applies the position and rate limits (the identified model), without them the ideal servo
+/// of the design's reference.
+fn servo(a: &Actuators, s: &mut [f64; 2], reference: f64, h: f64, limited: bool) {
+    let (lim, rate) = if limited {
+        (
+            a.fin_limit_rad,
+            a.fin_rate_limit_rad_s.unwrap_or(f64::INFINITY),
+        )
+    } else {
+        (f64::INFINITY, f64::INFINITY)
+    };
+    s[1] += h * (-s[1] + a.fin_k * (reference.clamp(-lim, lim) - s[0])) / a.fin_tau_s;
+    s[1] = s[1].clamp(-rate, rate);
+    s[0] = (s[0] + h * s[1]).clamp(-lim, lim);
+}
+
 /// The identified nonlinear models (surge, pitch, heave, yaw) with the identified actuator
 /// dynamics and limits; kinematics ż = −u sin θ + w cos θ, ψ̇ = r. A missing model holds its
 /// states still.
@@ -65,17 +82,6 @@ impl NonlinearPlant {
             dr: [0.0; 2],
         }
     }
-
-    /// Seed 2.33 servo, δ̈ = (−δ̇ + k(δ_ref − δ))/τ, with position and rate limits.
-    fn servo(a: &Actuators, s: &mut [f64; 2], reference: f64, h: f64) {
-        let r = reference.clamp(-a.fin_limit_rad, a.fin_limit_rad);
-        let acc = (-s[1] + a.fin_k * (r - s[0])) / a.fin_tau_s;
-        s[1] += h * acc;
-        if let Some(rl) = a.fin_rate_limit_rad_s {
-            s[1] = s[1].clamp(-rl, rl);
-        }
-        s[0] = (s[0] + h * s[1]).clamp(-a.fin_limit_rad, a.fin_limit_rad);
-    }
 }
 
 impl Plant for NonlinearPlant {
@@ -99,8 +105,8 @@ impl Plant for NonlinearPlant {
             for (n, c) in self.n.iter_mut().zip([cmd.n1_rpm, cmd.n2_rpm]) {
                 *n += h * (c.clamp(-a.max_rpm, a.max_rpm) - *n) / a.propeller_tau_s;
             }
-            Self::servo(&a, &mut self.de, cmd.elevator_rad, h);
-            Self::servo(&a, &mut self.dr, cmd.rudder_rad, h);
+            servo(&a, &mut self.de, cmd.elevator_rad, h, true);
+            servo(&a, &mut self.dr, cmd.rudder_rad, h, true);
             let (u, de, dr) = (self.u, self.de[0], self.dr[0]);
             if let Some(th) = &self.surge {
                 self.u +=
@@ -186,11 +192,6 @@ impl LinearPlant {
             dr: [0.0; 2],
         }
     }
-
-    fn servo(a: &Actuators, s: &mut [f64; 2], reference: f64, h: f64) {
-        s[1] += h * (-s[1] + a.fin_k * (reference - s[0])) / a.fin_tau_s;
-        s[0] += h * s[1];
-    }
 }
 
 impl Plant for LinearPlant {
@@ -211,8 +212,8 @@ impl Plant for LinearPlant {
         let a = self.act.clone();
         for _ in 0..steps {
             self.n += h * (0.5 * (cmd.n1_rpm + cmd.n2_rpm) - self.n) / a.propeller_tau_s;
-            Self::servo(&a, &mut self.de, cmd.elevator_rad, h);
-            Self::servo(&a, &mut self.dr, cmd.rudder_rad, h);
+            servo(&a, &mut self.de, cmd.elevator_rad, h, false);
+            servo(&a, &mut self.dr, cmd.rudder_rad, h, false);
             if let Some((k, t, _)) = self.speed {
                 self.u += h * (k * (self.n - self.n_op) - (self.u - self.u_op)) / t;
             }
