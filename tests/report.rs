@@ -140,8 +140,7 @@ fn the_report_holds_every_part_it_promises() {
     }
     // The track and the hull.
     has("/world/track", "LineStrips3D");
-    has("/world/vehicle/hull", "Boxes3D");
-    assert!(has("/world/vehicle", "Transform3D") >= 1800);
+    assert!(has("/world/vehicle/hull", "Boxes3D") >= 1800);
 }
 
 #[test]
@@ -164,6 +163,14 @@ fn fit_writes_a_small_report_quickly() {
         size as f64 / 1e6
     );
     assert!(size > 100_000 && size < 8_000_000, "{size} bytes");
+    // A complete recording (with its footer), as the Rerun viewer of the same version checks it,
+    // where that viewer is installed.
+    if let Ok(out) = std::process::Command::new("rerun").args(["rrd", "verify", rrd.to_str().unwrap()]).output() {
+        let all = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+        assert!(out.status.success(), "rerun rrd verify: {all}");
+    } else {
+        println!("(no `rerun` on PATH: rrd verify skipped)");
+    }
     assert!(stdout.contains("wrote"), "{stdout}");
     // --no-rrd skips it; --spawn without a viewer says how to get one.
     let out2 = dir.join("no.fit");

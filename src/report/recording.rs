@@ -4,13 +4,13 @@
 //!
 //! | path | what |
 //! |---|---|
-//! | `/signals/{propellers,fins,velocity,rates,attitude,depth,position}` | the raw signals on the log's time (`log_time`), one series per signal (commands and feedback together), deg and deg/s for angles |
+//! | `/signals/{propellers,fins,velocity,rates,attitude,depth,position}` | the raw signals on the log's time (timeline `time`), one series per signal (commands and feedback together), deg and deg/s for angles |
 //! | `/signals/maneuver` | the active maneuver kind (0 none, 1 speed, 2 pitch, 3 yaw, 4 differential), and its start/end as text |
 //! | `/models/<model>/maneuver_<i>/estimation` (measured, simulated, residual) and `…/heldout` | measured against simulated output, on estimation and held-out data |
 //! | `/fit/{estimation,heldout}` | the Fit scores as bar charts (the order is in `/tables/fit`) |
 //! | `/tables/{models,fit,gains,warnings}` | markdown tables: parameters ± σ, Fit, gains with margins, warnings |
 //! | `/steps/<loop>/{reference,model,truth,nominal}` and `/steps/<loop>/command/…` | closed-loop reference steps on their own timeline (`step_time`) |
-//! | `/world/track`, `/world/vehicle/hull` | the 3D track (NED) and a LoLo-sized box oriented by the attitude |
+//! | `/world/track`, `/world/vehicle/hull` | the 3D track (NED) and a LoLo-sized box placed and oriented by the pose, every 0.5 s |
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -81,7 +81,7 @@ fn series(rec: &RecordingStream, path: &str, t: &[f64], v: &[f64]) -> anyhow::Re
     }
     rec.send_columns(
         path,
-        [TimeColumn::new_duration_secs("log_time", tt)],
+        [TimeColumn::new_duration_secs("time", tt)],
         rerun::Scalars::new(vv).columns_of_unit_batches()?,
     )?;
     Ok(())
@@ -122,7 +122,7 @@ fn multi_series(
     rec.send_columns(
         path,
         [TimeColumn::new_duration_secs(
-            "log_time",
+            "time",
             rows.iter().map(|&k| t[k]).collect::<Vec<_>>(),
         )],
         rerun::Scalars::new(flat).columns(std::iter::repeat_n(m, rows.len()))?,
@@ -193,7 +193,7 @@ fn log_signals(rec: &RecordingStream, ds: &Dataset, segs: Option<&Segments>) -> 
                 kind[k] = kind_code(g.kind);
             }
             for (at, what) in [(g.start_s, "starts"), (g.end_s, "ends")] {
-                rec.set_duration_secs("log_time", at);
+                rec.set_duration_secs("time", at);
                 rec.log(
                     "/signals/maneuver/events",
                     &rerun::TextLog::new(format!(
@@ -224,16 +224,9 @@ fn log_signals(rec: &RecordingStream, ds: &Dataset, segs: Option<&Segments>) -> 
             "/world/track",
             &rerun::LineStrips3D::new([pts]).with_radii([0.05]),
         )?;
-        rec.log_static(
-            "/world/vehicle/hull",
-            &rerun::Boxes3D::from_half_sizes([HULL_HALF_SIZES])
-                .with_colors([rerun::Color::from_rgb(240, 170, 30)]),
-        )?;
-        let (phi, theta, psi) = (
-            ds.get(Signal::Phi),
-            ds.get(Signal::Theta),
-            ds.get(Signal::Psi),
-        );
+        // The hull, placed and oriented every 0.5 s (a box per time step: Transform3D time
+        // series and this Rerun version's RRD footer do not get along).
+        let (phi, theta, psi) = (ds.get(Signal::Phi), ds.get(Signal::Theta), ds.get(Signal::Psi));
         let every = (ds.rate_hz / 2.0).round().max(1.0) as usize;
         for k in (0..ds.len).step_by(every) {
             if !(x[k].is_finite() && y[k].is_finite() && z[k].is_finite()) {
@@ -241,16 +234,12 @@ fn log_signals(rec: &RecordingStream, ds: &Dataset, segs: Option<&Segments>) -> 
             }
             let a = |s: Option<&[f64]>| s.map(|v| v[k]).filter(|v| v.is_finite()).unwrap_or(0.0);
             let q = crate::log::lolo::quaternion_from_euler(a(phi), a(theta), a(psi));
-            rec.set_duration_secs("log_time", ds.t(k));
+            rec.set_duration_secs("time", ds.t(k));
             rec.log(
-                "/world/vehicle",
-                &rerun::Transform3D::from_translation([x[k] as f32, y[k] as f32, z[k] as f32])
-                    .with_quaternion(rerun::Quaternion::from_xyzw([
-                        q[0] as f32,
-                        q[1] as f32,
-                        q[2] as f32,
-                        q[3] as f32,
-                    ])),
+                "/world/vehicle/hull",
+                &rerun::Boxes3D::from_centers_and_half_sizes([[x[k] as f32, y[k] as f32, z[k] as f32]], [HULL_HALF_SIZES])
+                    .with_quaternions([rerun::Quaternion::from_xyzw([q[0] as f32, q[1] as f32, q[2] as f32, q[3] as f32])])
+                    .with_colors([rerun::Color::from_rgb(240, 170, 30)]),
             )?;
         }
         rec.reset_time();
@@ -523,21 +512,23 @@ pub fn log_report(rec: &RecordingStream, data: &ReportData) -> anyhow::Result<()
     Ok(())
 }
 
-/// Opens the destination and writes the report.
+/// Opens the destination and writes the report. A file is encoded in memory, finished (with
+/// its footer) and written atomically, so a report on disk is never half written.
 pub fn write_report(data: &ReportData, dest: &Destination) -> anyhow::Result<()> {
     let builder = RecordingStreamBuilder::new("lolo-id").recording_name(data.title.clone());
+    if let Destination::File(p) = dest {
+        let (rec, storage) = builder.memory().map_err(|e| anyhow::anyhow!("opening the Rerun recording: {e}"))?;
+        log_report(&rec, data)?;
+        rec.flush_blocking()?;
+        let bytes = rerun::sink::MemorySinkStorage::concat_memory_sinks_as_bytes(&[&storage])
+            .map_err(|e| anyhow::anyhow!("encoding the Rerun recording: {e}"))?;
+        super::write_atomic(p, &bytes)?;
+        return Ok(());
+    }
     let rec: Res<RecordingStream> = match dest {
-        Destination::File(p) => {
-            if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
-                std::fs::create_dir_all(dir)?;
-            }
-            builder.save(p)
-        }
-        Destination::Spawn => builder.spawn(),
-        Destination::Connect(url) => match url {
-            Some(u) => builder.connect_grpc_opts(u.clone()),
-            None => builder.connect_grpc(),
-        },
+        Destination::Connect(Some(u)) => builder.connect_grpc_opts(u.clone()),
+        Destination::Connect(None) => builder.connect_grpc(),
+        _ => builder.spawn(),
     };
     let rec = rec.map_err(|e| match dest {
         Destination::Spawn => anyhow::anyhow!(
@@ -546,7 +537,7 @@ pub fn write_report(data: &ReportData, dest: &Destination) -> anyhow::Result<()>
             RERUN_VERSION,
             RERUN_VERSION
         ),
-        _ => anyhow::anyhow!("opening the Rerun recording: {e}"),
+        _ => anyhow::anyhow!("connecting to the Rerun viewer: {e}"),
     })?;
     log_report(&rec, data)?;
     rec.flush_blocking()?;
