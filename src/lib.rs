@@ -9,6 +9,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
 pub mod control;
+pub mod doctor;
 pub mod evaluate;
 pub mod ident;
 pub mod log;

@@ -102,6 +102,21 @@ enum Command {
         #[command(flatten)]
         report: ReportArgs,
     },
+    /// Convert another tool's log into a ROS 2 MCAP with LoLo's topics
+    Import {
+        #[command(subcommand)]
+        what: ImportKind,
+    },
+    /// Maneuver plans for a real vehicle
+    Plan {
+        #[command(subcommand)]
+        what: PlanCommand,
+    },
+    /// The first look at a vehicle's log: topics, rates, gaps, signals found, maneuvers, what is missing
+    Doctor {
+        #[command(flatten)]
+        input: InputArgs,
+    },
     /// The whole job: segment, estimate, tune, verify, and write everything into one folder
     Fit {
         #[command(flatten)]
@@ -113,6 +128,46 @@ enum Command {
         output: Option<PathBuf>,
         #[command(flatten)]
         report: ReportArgs,
+    },
+}
+
+#[derive(Subcommand)]
+enum ImportKind {
+    /// A CSV log (one row per sample), its columns described by a map (TOML; see docs/guide/vehicle-logs.md)
+    Csv {
+        /// The CSV file
+        file: PathBuf,
+        /// Column map (TOML): time column, and each signal's column, unit and frame
+        #[arg(long)]
+        map: PathBuf,
+        /// The MCAP log to write
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Overwrite an existing output
+        #[arg(long)]
+        force: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum PlanCommand {
+    /// A maneuver plan as time-stamped actuator commands and setpoints (CSV or JSON, by the output's extension)
+    Export {
+        /// Maneuver plan: autotune, quick, long, or a TOML file
+        #[arg(long, default_value = "autotune")]
+        plan: String,
+        /// Random seed of the excitation signals (the same seed flies the same signal as `record`)
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Rows per second [default: the plan's control rate]
+        #[arg(long)]
+        rate: Option<f64>,
+        /// plan.csv or plan.json
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Overwrite an existing output
+        #[arg(long)]
+        force: bool,
     },
 }
 
@@ -348,6 +403,67 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             output,
             report,
         } => cmd_fit(&input, &tune, output, &report),
+        Command::Import {
+            what:
+                ImportKind::Csv {
+                    file,
+                    map,
+                    output,
+                    force,
+                },
+        } => {
+            let summary = lolo_id::log::csv_import::import_csv(&file, &map, &output, force)?;
+            print!("{}", summary.render());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Plan {
+            what:
+                PlanCommand::Export {
+                    plan,
+                    seed,
+                    rate,
+                    output,
+                    force,
+                },
+        } => {
+            use lolo_id::sim::plan_export;
+            if output.exists() && !force {
+                anyhow::bail!(
+                    "{} already exists; give --force to overwrite it",
+                    output.display()
+                );
+            }
+            let plan = lolo_id::sim::Plan::resolve(&plan)?;
+            let rate = rate.unwrap_or(plan.control_rate_hz);
+            plan_export::check_rate(&plan, rate).map_err(|e| anyhow::anyhow!("--rate: {e}"))?;
+            let rows = plan_export::export_plan(&plan, seed, rate);
+            let header = plan_export::PlanHeader::new(&plan, seed, rate);
+            let bytes = match output.extension().and_then(|e| e.to_str()) {
+                Some("json") => plan_export::to_json(&header, &rows),
+                Some("csv") => plan_export::to_csv_with_header(&header, &rows),
+                _ => anyhow::bail!("{}: the output must end in .csv or .json", output.display()),
+            };
+            rep::write_atomic(&output, &bytes)
+                .with_context(|| format!("writing {}", output.display()))?;
+            println!(
+                "wrote {} ({} rows at {rate} Hz, {:.1} s): plan {}, seed {seed}",
+                output.display(),
+                rows.len(),
+                plan.duration_s(),
+                plan.name
+            );
+            let g = &plan.guards;
+            println!(
+                "guards: depth {}–{} m, pitch ±{}°, roll ±{}° (applied by the mission system, see the file's header)",
+                g.depth_min_m, g.depth_max_m, g.pitch_limit_deg, g.roll_limit_deg
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Doctor { input } => {
+            let report = lolo_id::doctor::doctor(&input.log, input.map.as_deref())?;
+            print!("{}", report.render());
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Evaluate {
             cases,
             output,

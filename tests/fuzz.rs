@@ -34,10 +34,17 @@ fn odometry() -> Vec<u8> {
 fn small_log() -> Vec<u8> {
     let mut buf = std::io::Cursor::new(Vec::new());
     {
-        let mut w = mcap::WriteOptions::new().profile("ros2").create(&mut buf).unwrap();
+        let mut w = mcap::WriteOptions::new()
+            .profile("ros2")
+            .create(&mut buf)
+            .unwrap();
         let text = schema_text("nav_msgs/msg/Odometry").unwrap();
-        let sid = w.add_schema("nav_msgs/msg/Odometry", "ros2msg", text.as_bytes()).unwrap();
-        let ch = w.add_channel(sid, "/lolo/dr/odom", "cdr", &Default::default()).unwrap();
+        let sid = w
+            .add_schema("nav_msgs/msg/Odometry", "ros2msg", text.as_bytes())
+            .unwrap();
+        let ch = w
+            .add_channel(sid, "/lolo/dr/odom", "cdr", &Default::default())
+            .unwrap();
         let payload = odometry();
         for k in 0..50u64 {
             let h = mcap::records::MessageHeader {
@@ -131,7 +138,11 @@ proptest! {
 fn regression_cases_stay_fixed() {
     // Empty payload, a lone encapsulation header, a huge sequence length.
     let all = schemas();
-    let odom = &all.iter().find(|(n, _)| n == "nav_msgs/msg/Odometry").unwrap().1;
+    let odom = &all
+        .iter()
+        .find(|(n, _)| n == "nav_msgs/msg/Odometry")
+        .unwrap()
+        .1;
     assert!(decode(odom, &[]).is_err());
     assert!(decode(odom, &[0, 1, 0, 0]).is_err());
     let mut huge = vec![0u8, 1, 0, 0];

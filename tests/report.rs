@@ -165,8 +165,15 @@ fn fit_writes_a_small_report_quickly() {
     assert!(size > 100_000 && size < 8_000_000, "{size} bytes");
     // A complete recording (with its footer), as the Rerun viewer of the same version checks it,
     // where that viewer is installed.
-    if let Ok(out) = std::process::Command::new("rerun").args(["rrd", "verify", rrd.to_str().unwrap()]).output() {
-        let all = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    if let Ok(out) = std::process::Command::new("rerun")
+        .args(["rrd", "verify", rrd.to_str().unwrap()])
+        .output()
+    {
+        let all = format!(
+            "{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
         assert!(out.status.success(), "rerun rrd verify: {all}");
     } else {
         println!("(no `rerun` on PATH: rrd verify skipped)");

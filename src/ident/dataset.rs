@@ -255,9 +255,12 @@ pub fn resample(
     let mut dts: Vec<f64> = s.t_s.windows(2).map(|w| w[1] - w[0]).collect();
     let med = median(&mut dts.clone());
     let gap = (rules.gap_periods * med).max(rules.gap_min_s);
-    // Jitter: spread of the sampling intervals relative to the median.
-    let mean = dts.iter().sum::<f64>() / dts.len() as f64;
-    let sd = (dts.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / dts.len() as f64).sqrt();
+    // Jitter: spread of the sampling intervals relative to the median, gaps left out (they are
+    // reported as gaps).
+    let regular: Vec<f64> = dts.iter().copied().filter(|d| *d <= gap).collect();
+    let nr = regular.len().max(1) as f64;
+    let mean = regular.iter().sum::<f64>() / nr;
+    let sd = (regular.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / nr).sqrt();
     if med > 0.0 && sd / med > 0.25 {
         issues.push(DataIssue {
             topic: s.topic.clone(),

@@ -308,8 +308,20 @@ fn build(ex: Extracted, t0: u64, source: String, rate_hz: f64) -> Dataset {
             ResampleRules::default(),
             &mut issues,
         );
-        signals.insert(*sig, v);
+        // A field that is never a number (NaN in every message) is not a signal.
+        if v.iter().any(|x| x.is_finite()) {
+            signals.insert(*sig, v);
+        } else {
+            warnings.push(format!(
+                "signal `{}`: {} carries no finite value: left out",
+                sig.name(),
+                raw.topic
+            ));
+        }
     }
+    // Several signals share a topic: say each of its problems once.
+    let mut seen = std::collections::BTreeSet::new();
+    issues.retain(|i| seen.insert((i.topic.clone(), i.what.clone())));
     // A missing feedback falls back to its command, said aloud.
     for cmd in [
         Signal::N1Cmd,

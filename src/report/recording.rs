@@ -226,7 +226,11 @@ fn log_signals(rec: &RecordingStream, ds: &Dataset, segs: Option<&Segments>) -> 
         )?;
         // The hull, placed and oriented every 0.5 s (a box per time step: Transform3D time
         // series and this Rerun version's RRD footer do not get along).
-        let (phi, theta, psi) = (ds.get(Signal::Phi), ds.get(Signal::Theta), ds.get(Signal::Psi));
+        let (phi, theta, psi) = (
+            ds.get(Signal::Phi),
+            ds.get(Signal::Theta),
+            ds.get(Signal::Psi),
+        );
         let every = (ds.rate_hz / 2.0).round().max(1.0) as usize;
         for k in (0..ds.len).step_by(every) {
             if !(x[k].is_finite() && y[k].is_finite() && z[k].is_finite()) {
@@ -237,9 +241,17 @@ fn log_signals(rec: &RecordingStream, ds: &Dataset, segs: Option<&Segments>) -> 
             rec.set_duration_secs("time", ds.t(k));
             rec.log(
                 "/world/vehicle/hull",
-                &rerun::Boxes3D::from_centers_and_half_sizes([[x[k] as f32, y[k] as f32, z[k] as f32]], [HULL_HALF_SIZES])
-                    .with_quaternions([rerun::Quaternion::from_xyzw([q[0] as f32, q[1] as f32, q[2] as f32, q[3] as f32])])
-                    .with_colors([rerun::Color::from_rgb(240, 170, 30)]),
+                &rerun::Boxes3D::from_centers_and_half_sizes(
+                    [[x[k] as f32, y[k] as f32, z[k] as f32]],
+                    [HULL_HALF_SIZES],
+                )
+                .with_quaternions([rerun::Quaternion::from_xyzw([
+                    q[0] as f32,
+                    q[1] as f32,
+                    q[2] as f32,
+                    q[3] as f32,
+                ])])
+                .with_colors([rerun::Color::from_rgb(240, 170, 30)]),
             )?;
         }
         rec.reset_time();
@@ -517,7 +529,9 @@ pub fn log_report(rec: &RecordingStream, data: &ReportData) -> anyhow::Result<()
 pub fn write_report(data: &ReportData, dest: &Destination) -> anyhow::Result<()> {
     let builder = RecordingStreamBuilder::new("lolo-id").recording_name(data.title.clone());
     if let Destination::File(p) = dest {
-        let (rec, storage) = builder.memory().map_err(|e| anyhow::anyhow!("opening the Rerun recording: {e}"))?;
+        let (rec, storage) = builder
+            .memory()
+            .map_err(|e| anyhow::anyhow!("opening the Rerun recording: {e}"))?;
         log_report(&rec, data)?;
         rec.flush_blocking()?;
         let bytes = rerun::sink::MemorySinkStorage::concat_memory_sinks_as_bytes(&[&storage])

@@ -1,6 +1,7 @@
 //! The simulation: the run loop, the maneuver plans and their excitation signals, guards.
 
 pub mod plan;
+pub mod plan_export;
 pub mod run;
 pub mod signal;
 pub mod steps;
