@@ -373,12 +373,11 @@ fn duplicates_disorder_gaps_and_nan_are_reported_not_bridged() {
         "{:#?}",
         ds.issues
     );
-    // Messages out of log-time order come out of the reader sorted (its message index is in
-    // time order); `doctor` reports the disorder it finds in file order (tests/real_logs.rs).
-    let theta = ds.get(lolo_id::ident::Signal::Theta).unwrap();
-    assert!(theta[ds.index(100.0)..ds.index(900.0)]
-        .iter()
-        .all(|v| v.is_finite()));
+    assert!(
+        said("/lolo/dr/pitch", "out of log-time order"),
+        "{:#?}",
+        ds.issues
+    );
     // The gap is not bridged: the odometry signals are NaN there and the pitch maneuver splits.
     let u = ds.get(lolo_id::ident::Signal::U).unwrap();
     assert!(u[ds.index(402.5)].is_nan());

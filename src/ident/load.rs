@@ -38,6 +38,10 @@ struct Extracted {
     metadata: BTreeMap<String, BTreeMap<String, String>>,
     /// Signals whose topic is not in the log.
     absent: Vec<(Signal, String)>,
+    /// Per topic, messages the file stored out of log-time order.
+    out_of_order: Vec<(String, u64)>,
+    /// The reader's warnings about the files.
+    log_warnings: Vec<String>,
 }
 
 /// How one topic's messages are turned into signal samples.
@@ -178,7 +182,8 @@ fn extract(logs: &[McapLog], map: &TopicMap) -> Result<(Extracted, u64), LogErro
             .enumerate()
             .map(|(i, r)| (r.topic.clone(), i))
             .collect();
-        for msg in log.raw_messages(Some(&wanted)) {
+        let mut stream = log.raw_messages(Some(&wanted));
+        for msg in &mut stream {
             let msg = msg?;
             if let Some(&i) = index.get(&*msg.topic) {
                 readers[i]
@@ -213,6 +218,15 @@ fn extract(logs: &[McapLog], map: &TopicMap) -> Result<(Extracted, u64), LogErro
                     },
                 ));
             }
+        }
+        // The reader hands messages over in log-time order; say where the file had them otherwise.
+        for (topic, n) in stream.out_of_order() {
+            ex.out_of_order.push((topic, n));
+        }
+        // What the reader found wrong with the file itself (truncation, damaged chunks).
+        for w in log.warnings() {
+            ex.log_warnings
+                .push(format!("{}: {w}", log.path().display()));
         }
     }
     // ENU/FLU positions: x_NED = y_ENU, y_NED = x_ENU.
@@ -319,6 +333,13 @@ fn build(ex: Extracted, t0: u64, source: String, rate_hz: f64) -> Dataset {
             ));
         }
     }
+    for (topic, n) in &ex.out_of_order {
+        issues.push(DataIssue {
+            topic: topic.clone(),
+            what: format!("{n} messages stored out of log-time order (read in log-time order)"),
+        });
+    }
+    warnings.extend(ex.log_warnings.iter().cloned());
     // Several signals share a topic: say each of its problems once.
     let mut seen = std::collections::BTreeSet::new();
     issues.retain(|i| seen.insert((i.topic.clone(), i.what.clone())));

@@ -117,6 +117,23 @@ pub fn from_annotations(ds: &Dataset) -> Vec<Segment> {
             _ => {}
         }
     }
+    // A maneuver whose end the log does not hold (a recording cut short) runs to the data's end.
+    if let Some(s) = open {
+        if let Some(kind) = parse_kind(&s.kind) {
+            let end = ds.t(ds.len.saturating_sub(1));
+            if end > s.t_s {
+                push_split(
+                    ds,
+                    &mut out,
+                    kind,
+                    &format!("{} (cut short)", s.name),
+                    s.t_s,
+                    end,
+                    "annotation",
+                );
+            }
+        }
+    }
     out
 }
 

@@ -475,7 +475,12 @@ impl McapLog {
         for (&id, ch) in &self.channels {
             let wanted = topics.is_none_or(|f| f.iter().any(|t| **t == *ch.topic));
             lookup[id as usize] = if wanted {
-                chans.push(Chan { id, ready: None });
+                chans.push(Chan {
+                    id,
+                    ready: None,
+                    latest: 0,
+                    out_of_order: 0,
+                });
                 chans.len() as u32 - 1
             } else {
                 UNWANTED
@@ -1639,6 +1644,10 @@ const UNDEFINED: u32 = u32::MAX;
 struct Chan {
     id: u16,
     ready: Option<TopicSchema>,
+    /// The latest log time met so far in file order, and how many messages were stored
+    /// after one with a later log time (see [`RawMessages::out_of_order`]).
+    latest: u64,
+    out_of_order: u64,
 }
 
 /// A channel's topic and parsed schema.
@@ -1683,6 +1692,23 @@ pub struct RawMessages<'a> {
 }
 
 impl<'a> RawMessages<'a> {
+    /// Per topic, how many of the messages read so far were stored in the file after one
+    /// with a later log time: they come out in log-time order all the same, and this says
+    /// that the recording had them out of order (e.g. to report it as a data issue).
+    pub fn out_of_order(&self) -> Vec<(String, u64)> {
+        let mut out: Vec<(String, u64)> = Vec::new();
+        for c in self.chans.iter().filter(|c| c.out_of_order > 0) {
+            let Some(ch) = self.log.channels.get(&c.id) else {
+                continue;
+            };
+            match out.iter_mut().find(|(t, _)| *t == *ch.topic) {
+                Some((_, n)) => *n += c.out_of_order,
+                None => out.push((ch.topic.to_string(), c.out_of_order)),
+            }
+        }
+        out
+    }
+
     fn next_inner(&mut self) -> Option<Result<RawMessage<'a>, LogError>> {
         if let Some(e) = self.pending.take() {
             return Some(Err(e));
@@ -1766,6 +1792,7 @@ impl<'a> RawMessages<'a> {
         let block = &log.blocks[bi];
         let (lo, hi) = self.range;
         let lookup = &self.lookup;
+        let chans = &mut self.chans;
         if self.head == self.queue.len() {
             self.queue.clear();
             self.head = 0;
@@ -1785,6 +1812,11 @@ impl<'a> RawMessages<'a> {
             if chan == UNDEFINED {
                 undefined += 1;
             } else if chan != UNWANTED && h.log_time >= lo && h.log_time <= hi {
+                let c = &mut chans[chan as usize];
+                if h.log_time < c.latest {
+                    c.out_of_order += 1;
+                }
+                c.latest = c.latest.max(h.log_time);
                 got.push(Pending {
                     log_time: h.log_time,
                     publish_time: h.publish_time,
@@ -2208,11 +2240,10 @@ mod tests {
             let log = McapLog::from_bytes("u.mcap", buf.into_inner()).unwrap();
             assert!(!log.is_indexed());
             assert_eq!(log.topic("/a").unwrap().count, 3);
-            let times: Vec<u64> = log
-                .raw_messages(None)
-                .map(|m| m.unwrap().log_time)
-                .collect();
+            let mut it = log.raw_messages(None);
+            let times: Vec<u64> = it.by_ref().map(|m| m.unwrap().log_time).collect();
             assert_eq!(times, [1, 2, 3], "summary {summary}");
+            assert_eq!(it.out_of_order(), [("/a".to_string(), 2)]);
         }
     }
 
