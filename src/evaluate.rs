@@ -166,7 +166,6 @@ pub fn evaluate(
             } else {
                 format!("MISSED: nominal closer ({nominal_ise:.4} < {tuned_ise:.4})")
             };
-            let _ = ISE_TARGET;
             rows.push(CaseRow {
                 case: *n,
                 scenario: scenario.to_string(),

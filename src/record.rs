@@ -2,7 +2,7 @@
 //! ROS 2 MCAP log with its provenance.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
@@ -157,9 +157,4 @@ pub fn record(
         scenario: scenario.name,
         plan: cfg.plan.name,
     })
-}
-
-/// The default output path, for messages.
-pub fn default_output() -> &'static Path {
-    Path::new("logs/run.mcap")
 }

@@ -482,20 +482,27 @@ fn set_truth(me: &mut ModelEstimate, values: &[(&str, f64)]) {
     }
 }
 
-/// A linear model read off a nonlinear one, as an extra result beside its ARX estimates.
-fn linearised_result(name: &str, derived: Vec<Param>, fit: Option<f64>) -> EstimatorResult {
-    let _ = name;
-    EstimatorResult {
-        estimator: Estimator::Linearised,
-        params: vec![],
-        derived,
-        condition: f64::NAN,
-        sigma2: f64::NAN,
-        samples: 0,
-        fit: FitScores {
-            estimation: fit,
-            ..FitScores::default()
-        },
+/// Adds to a linear loop model the same model read off the chosen nonlinear estimate at the
+/// loop's operating speed, as an extra result beside its ARX estimates.
+fn add_linearised(
+    lin: &mut ModelEstimate,
+    nl: &ModelEstimate,
+    read_off: impl Fn(&[f64], f64) -> Option<Vec<Param>>,
+) {
+    let (Some(r), Some(u0)) = (nl.chosen_result(), lin.operating_speed_m_s) else {
+        return;
+    };
+    let th: Vec<f64> = r.params.iter().map(|p| p.value).collect();
+    if let Some(derived) = read_off(&th, u0) {
+        lin.results.push(EstimatorResult {
+            estimator: Estimator::Linearised,
+            params: vec![],
+            derived,
+            condition: f64::NAN,
+            sigma2: f64::NAN,
+            samples: 0,
+            fit: FitScores::default(),
+        });
     }
 }
 
@@ -679,47 +686,29 @@ pub fn estimate(ds: &Dataset, segs: &Segments, log_sha256: &str, opts: &Estimate
         &of_kinds(segs, &[Yaw]),
         opts,
     );
-    if let (Some(r), Some(u0)) = (surge.chosen_result(), speed_lin.operating_speed_m_s) {
-        let th: Vec<f64> = r.params.iter().map(|p| p.value).collect();
-        if let Some((k, t, n0)) = linear::speed_from_surge(&th, u0) {
-            speed_lin.results.push(linearised_result(
-                "speed",
-                vec![
-                    p("tau", "s", "-1/(th1 + 2 th2 u0) of the surge model", t),
-                    p("K", "(m/s)/RPM", "2 th3 n0 T_u of the surge model", k),
-                    p("n0", "RPM", "steady propeller speed at u0", n0),
-                ],
-                None,
-            ));
-        }
-    }
-    if let (Some(r), Some(u0)) = (pitch_nl.chosen_result(), pitch_lin.operating_speed_m_s) {
-        let th: Vec<f64> = r.params.iter().map(|p| p.value).collect();
-        if let Some((k, a1, a2)) = linear::pitch_from_nonlinear(&th, u0) {
-            pitch_lin.results.push(linearised_result(
-                "pitch",
-                vec![
-                    p("K", "rad/rad", "-th4 u0^2/th3 of the pitch model", k),
-                    p("a1", "s", "th1/th3 of the pitch model", a1),
-                    p("a2", "s^2", "-1/th3 of the pitch model", a2),
-                ],
-                None,
-            ));
-        }
-    }
-    if let (Some(r), Some(u0)) = (yaw_nl.chosen_result(), heading_lin.operating_speed_m_s) {
-        let th: Vec<f64> = r.params.iter().map(|p| p.value).collect();
-        if let Some((k, t)) = linear::heading_from_yaw(&th, u0) {
-            heading_lin.results.push(linearised_result(
-                "heading",
-                vec![
-                    p("tau", "s", "-1/th1 of the yaw model", t),
-                    p("K", "(rad/s)/rad", "th3 u0^2 T of the yaw model", k),
-                ],
-                None,
-            ));
-        }
-    }
+    add_linearised(&mut speed_lin, &surge, |th, u0| {
+        let (k, t, n0) = linear::speed_from_surge(th, u0)?;
+        Some(vec![
+            p("tau", "s", "-1/(th1 + 2 th2 u0) of the surge model", t),
+            p("K", "(m/s)/RPM", "2 th3 n0 T_u of the surge model", k),
+            p("n0", "RPM", "steady propeller speed at u0", n0),
+        ])
+    });
+    add_linearised(&mut pitch_lin, &pitch_nl, |th, u0| {
+        let (k, a1, a2) = linear::pitch_from_nonlinear(th, u0)?;
+        Some(vec![
+            p("K", "rad/rad", "-th4 u0^2/th3 of the pitch model", k),
+            p("a1", "s", "th1/th3 of the pitch model", a1),
+            p("a2", "s^2", "-1/th3 of the pitch model", a2),
+        ])
+    });
+    add_linearised(&mut heading_lin, &yaw_nl, |th, u0| {
+        let (k, t) = linear::heading_from_yaw(th, u0)?;
+        Some(vec![
+            p("tau", "s", "-1/th1 of the yaw model", t),
+            p("K", "(rad/s)/rad", "th3 u0^2 T of the yaw model", k),
+        ])
+    });
     if let Some(t) = &truth {
         if let Some((k, tau)) = speed_lin.operating_speed_m_s.and_then(|u0| t.speed(u0)) {
             set_truth(&mut speed_lin, &[("K", k), ("tau", tau)]);

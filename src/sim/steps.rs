@@ -220,7 +220,6 @@ pub fn run_step(
         if k + 1 == steps_settle {
             out.y0 = y;
             out.command0 = c;
-            out.reference = y + test.amplitude;
         }
         if stepped {
             out.t_s.push((k - steps_settle) as f64 * dt);
@@ -235,7 +234,6 @@ pub fn run_step(
         Loop::Depth => z_ref0 + test.amplitude,
         Loop::Heading => psi_ref0 + test.amplitude,
     };
-    let _ = (fin_limit, max_rpm);
     out
 }
 
