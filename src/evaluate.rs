@@ -141,15 +141,8 @@ pub fn evaluate(
                 });
                 continue;
             };
-            let fin = opts.spec.limits.fin_limit_deg.to_radians();
             let mut plant = TruthPlant::trimmed(vehicle.clone(), test.start_speed(), 20.0);
-            let nom = run_step(
-                &mut plant,
-                &nominal_gains,
-                &test,
-                fin,
-                opts.spec.limits.max_rpm,
-            );
+            let nom = run_step(&mut plant, &nominal_gains, &test, &run.tuned.step_limits());
             let (nm, tm, rm) = (nom.metrics(), tuned.metrics, reference.metrics());
             let nominal_ise = nom.normalised_ise(reference);
             let tuned_ise = tuned.normalised_ise;

@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-use super::pid::{Pid, PidGains};
+use super::pid::{Pid, PidGains, Prefilter};
 use super::ControlError;
 use crate::vehicle::dynamics::wrap_angle;
 
@@ -85,6 +85,7 @@ impl GainSet {
             tf_s: 0.0,
             output_min: -1.0,
             output_max: 1.0,
+            setpoint_weight: 1.0,
         };
         GainSet {
             name: String::new(),
@@ -103,7 +104,15 @@ impl GainSet {
             ("depth", &self.depth),
             ("heading", &self.heading),
         ] {
-            let vals = [p.kp, p.ki, p.kd, p.tf_s, p.output_min, p.output_max];
+            let vals = [
+                p.kp,
+                p.ki,
+                p.kd,
+                p.tf_s,
+                p.output_min,
+                p.output_max,
+                p.setpoint_weight,
+            ];
             if !vals.iter().all(|v| v.is_finite()) || p.output_min >= p.output_max || p.tf_s < 0.0 {
                 return Err(ControlError::Invalid {
                     origin: origin.into(),
@@ -181,6 +190,7 @@ pub struct Feedback {
 pub struct SpeedLoop {
     pid: Pid,
     ff: f64,
+    pre: Prefilter,
 }
 
 impl SpeedLoop {
@@ -188,16 +198,20 @@ impl SpeedLoop {
         SpeedLoop {
             pid: Pid::new(g.speed),
             ff: g.speed_feedforward_rpm_per_m_s,
+            pre: Prefilter::default(),
         }
     }
+    /// The feedforward acts on the reference itself, the PI on the prefiltered one: together
+    /// the setpoint-weighted PI with feedforward, u = ff·r + K_p(b·r − u) + K_i∫(r − u).
     pub fn update(&mut self, u_ref: f64, fb: &Feedback, dt: f64) -> f64 {
+        let r_f = self.pre.apply(&self.pid.gains, u_ref, dt, |a, b| a - b);
         let ff = self.ff * u_ref;
         let mut g = self.pid.gains;
         // The PI output is the correction on top of the feedforward, so its limits shift.
         g.output_min -= ff;
         g.output_max -= ff;
         self.pid.gains = g;
-        let out = ff + self.pid.update(u_ref - fb.u, fb.u, dt);
+        let out = ff + self.pid.update(r_f - fb.u, fb.u, dt);
         g.output_min += ff;
         g.output_max += ff;
         self.pid.gains = g;
@@ -211,6 +225,8 @@ impl SpeedLoop {
 pub struct DepthLoop {
     outer: Pid,
     inner: Pid,
+    outer_pre: Prefilter,
+    inner_pre: Prefilter,
 }
 
 impl DepthLoop {
@@ -218,6 +234,8 @@ impl DepthLoop {
         DepthLoop {
             outer: Pid::new(g.depth),
             inner: Pid::new(g.pitch),
+            outer_pre: Prefilter::default(),
+            inner_pre: Prefilter::default(),
         }
     }
     /// θ_ref = −(K_z e_z + K_zi ∫e_z): deeper (e_z > 0) asks for nose down (θ < 0).
@@ -228,12 +246,16 @@ impl DepthLoop {
         flipped.output_min = -g.output_max;
         flipped.output_max = -g.output_min;
         self.outer.gains = flipped;
-        let out = -self.outer.update(z_ref - fb.z, fb.z, dt);
+        let z_f = self.outer_pre.apply(&g, z_ref, dt, |a, b| a - b);
+        let out = -self.outer.update(z_f - fb.z, fb.z, dt);
         self.outer.gains = g;
         out
     }
     pub fn elevator(&mut self, theta_ref: f64, fb: &Feedback, dt: f64) -> f64 {
-        self.inner.update_with_rate(theta_ref - fb.theta, fb.q, dt)
+        let t_f = self
+            .inner_pre
+            .apply(&self.inner.gains, theta_ref, dt, |a, b| a - b);
+        self.inner.update_with_rate(t_f - fb.theta, fb.q, dt)
     }
     pub fn update(&mut self, z_ref: f64, fb: &Feedback, dt: f64) -> f64 {
         let theta_ref = self.pitch_reference(z_ref, fb, dt);
@@ -245,17 +267,22 @@ impl DepthLoop {
 #[derive(Debug, Clone)]
 pub struct HeadingLoop {
     pid: Pid,
+    pre: Prefilter,
 }
 
 impl HeadingLoop {
     pub fn new(g: &GainSet) -> HeadingLoop {
         HeadingLoop {
             pid: Pid::new(g.heading),
+            pre: Prefilter::default(),
         }
     }
     pub fn update(&mut self, psi_ref: f64, fb: &Feedback, dt: f64) -> f64 {
+        let psi_f = self
+            .pre
+            .apply(&self.pid.gains, psi_ref, dt, |a, b| wrap_angle(a - b));
         self.pid
-            .update_with_rate(wrap_angle(psi_ref - fb.psi), fb.r, dt)
+            .update_with_rate(wrap_angle(psi_f - fb.psi), fb.r, dt)
     }
 }
 

@@ -20,6 +20,41 @@ pub struct PidGains {
     /// Output limits [min, max].
     pub output_min: f64,
     pub output_max: f64,
+    /// Setpoint weight b of the two-degree-of-freedom form: the proportional term acts on
+    /// b·r − y (1 = plain PID). Run as the reference prefilter (b·T s + 1)/(T s + 1) with
+    /// T = K_p/K_i, which is the same closed loop and lets angles wrap.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub setpoint_weight: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+fn is_one(v: &f64) -> bool {
+    *v == 1.0
+}
+
+/// The reference prefilter of setpoint weighting: r_f = x + b·(r − x), ẋ = (r − x)/T with
+/// T = K_p/K_i; differences pass through `diff` (wrapped for angles).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Prefilter {
+    state: Option<f64>,
+}
+
+impl Prefilter {
+    /// The filtered reference for `r`; starts at `r` (bumpless).
+    pub fn apply(&mut self, g: &PidGains, r: f64, dt: f64, diff: impl Fn(f64, f64) -> f64) -> f64 {
+        let b = g.setpoint_weight;
+        if b == 1.0 || g.ki == 0.0 || g.kp == 0.0 {
+            return r;
+        }
+        let t = (g.kp / g.ki).abs();
+        let x = self.state.get_or_insert(r);
+        // Exact discretisation of the first-order lag over dt (stable for any T).
+        *x += (1.0 - (-dt / t).exp()) * diff(r, *x);
+        *x + b * diff(r, *x)
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -104,6 +139,7 @@ mod tests {
             tf_s: 0.0,
             output_min: -1.0,
             output_max: 1.0,
+            setpoint_weight: 1.0,
         }
     }
 
@@ -130,6 +166,36 @@ mod tests {
         // where the output first reached the limit, so the output leaves saturation at once.
         let u = pid.update(-0.6, 0.0, 0.01);
         assert!(u < 1.0, "output stayed saturated: {u}");
+    }
+
+    #[test]
+    fn prefilter_is_setpoint_weighting() {
+        // PI on ẏ = −y + u with weight b: the prefiltered 1-DOF loop and the textbook
+        // u = K_p(b·r − y) + K_i∫(r − y) give the same response to a step.
+        let mut g = gains();
+        g.output_min = -100.0;
+        g.output_max = 100.0;
+        g.setpoint_weight = 0.3;
+        let dt = 1e-4;
+        let (mut y1, mut y2, mut integral) = (0.0, 0.0, 0.0);
+        let mut pid = Pid::new(g);
+        let mut pre = Prefilter::default();
+        pre.apply(&g, 0.0, dt, |a, b| a - b);
+        let mut worst: f64 = 0.0;
+        for _ in 0..200_000 {
+            let rf = pre.apply(&g, 1.0, dt, |a, b| a - b);
+            let u1 = pid.update_with_rate(rf - y1, 0.0, dt);
+            integral += (1.0 - y2) * dt;
+            let u2 = g.kp * (g.setpoint_weight - y2) + g.ki * integral;
+            y1 += dt * (-y1 + u1);
+            y2 += dt * (-y2 + u2);
+            worst = worst.max((y1 - y2).abs());
+        }
+        assert!(
+            worst < 2e-3,
+            "prefilter and setpoint weighting differ by {worst}"
+        );
+        assert!((y1 - 1.0).abs() < 1e-3);
     }
 
     #[test]

@@ -367,6 +367,20 @@ impl Dataset {
     }
 
     /// The simulator's parameter set, if the log carries one (as TOML).
+    /// The vehicle's limits the log declares: its `limits` metadata record (written by `record`
+    /// and `import csv`, or put there from the topic map's `[limits]`).
+    pub fn declared_limits(&self) -> Option<crate::ident::models::DeclaredLimits> {
+        let m = self.metadata.get("limits")?;
+        let limits = crate::ident::models::LimitsTable::from_metadata(m);
+        (!limits.is_empty()).then(|| crate::ident::models::DeclaredLimits {
+            limits,
+            source: m
+                .get("source")
+                .cloned()
+                .unwrap_or_else(|| "the log's metadata".into()),
+        })
+    }
+
     pub fn truth_parameters(&self) -> Option<&str> {
         self.metadata
             .get("scenario")

@@ -9,14 +9,14 @@ use super::dataset::{Dataset, Signal};
 use super::filter::zero_phase_lowpass;
 use super::linear;
 use super::models::{
-    Estimator, EstimatorResult, FitScores, ModelEstimate, Models, Param, Trace,
-    MODELS_FORMAT_VERSION,
+    Candidate, Estimator, EstimatorResult, FitScores, ModelEstimate, Models, Observed, Param,
+    Trace, MODELS_FORMAT_VERSION,
 };
 use super::regression::{
     fit_percent, instrumental_variables, least_squares, Estimate, RegressionError,
 };
 use super::segment::{Segment, Segments};
-use super::structures::{self, Arx, Heave, Piece, Structure, Surge};
+use super::structures::{self, Arx, Nonlinear, Piece, Structure, Term};
 use super::truth::Truth;
 use crate::sim::ManeuverKind;
 
@@ -227,6 +227,119 @@ fn weak_excitation(s: &Segment) -> Option<String> {
     })
 }
 
+/// The data a model is fitted and cross-validated on: the pieces of its maneuvers (every signal
+/// any of its candidate structures needs finite) and the held-out splits.
+struct ModelData<'a> {
+    segs: Vec<&'a Segment>,
+    /// Maneuvers left out for weak excitation, with why.
+    weak: Vec<String>,
+    all: Vec<Piece>,
+    /// Leave-one-maneuver-out splits (train, validation), where there are several maneuvers.
+    kfold: Vec<(Vec<Piece>, Vec<Piece>)>,
+    /// The halves of each maneuver, both ways.
+    halves: Vec<(Vec<Piece>, Vec<Piece>)>,
+    operating_speed_m_s: Option<f64>,
+}
+
+impl<'a> ModelData<'a> {
+    /// The model's data, or why there is none.
+    fn new(
+        ds: &Dataset,
+        segs: &[&'a Segment],
+        signals: &[Signal],
+        opts: &EstimateOptions,
+    ) -> Result<ModelData<'a>, (Vec<String>, String)> {
+        let mut weak = Vec::new();
+        let segs: Vec<&Segment> = segs
+            .iter()
+            .copied()
+            .filter(|s| match weak_excitation(s) {
+                Some(why) => {
+                    weak.push(why);
+                    false
+                }
+                None => true,
+            })
+            .collect();
+        if segs.is_empty() {
+            let e = match weak.first() {
+                Some(w) => w.clone(),
+                None => {
+                    "no maneuver in the log excites it; record the maneuvers of the autotune plan"
+                        .into()
+                }
+            };
+            return Err((weak, e));
+        }
+        if let Some(missing) = signals.iter().find(|s| ds.get(**s).is_none()) {
+            return Err((weak, format!("the log has no `{}` signal", missing.name())));
+        }
+        let all = pieces(ds, &segs, signals, opts, None);
+        if all.is_empty() {
+            let e =
+                format!(
+                "no stretch of at least {:.0} s with every signal it needs ({}) in its maneuvers",
+                opts.min_piece_s,
+                signals.iter().map(|s| s.name()).collect::<Vec<_>>().join(", ")
+            );
+            return Err((weak, e));
+        }
+        let mut kfold = Vec::new();
+        if segs.len() >= 2 {
+            for s in &segs {
+                let train: Vec<&Segment> = segs
+                    .iter()
+                    .filter(|o| o.index != s.index)
+                    .copied()
+                    .collect();
+                let vp = pieces(ds, &[s], signals, opts, None);
+                if vp.is_empty() {
+                    kfold.clear();
+                    break;
+                }
+                kfold.push((pieces(ds, &train, signals, opts, None), vp));
+            }
+        }
+        let mut halves = Vec::new();
+        let h1 = pieces(ds, &segs, signals, opts, Some(false));
+        let h2 = pieces(ds, &segs, signals, opts, Some(true));
+        if !h1.is_empty() && !h2.is_empty() {
+            halves.push((h1.clone(), h2.clone()));
+            halves.push((h2, h1));
+        }
+        let speeds: Vec<f64> = segs
+            .iter()
+            .map(|s| s.operating_speed_m_s)
+            .filter(|v| v.is_finite())
+            .collect();
+        Ok(ModelData {
+            operating_speed_m_s: mean_std(&speeds).0,
+            segs,
+            weak,
+            all,
+            kfold,
+            halves,
+        })
+    }
+}
+
+fn empty_estimate(st: &dyn Structure, segs: &[&Segment]) -> ModelEstimate {
+    ModelEstimate {
+        model: st.name().into(),
+        family: st.family().into(),
+        equation: st.equation(),
+        output: st.output().name().into(),
+        segments: segs.iter().map(|s| s.index).collect(),
+        operating_speed_m_s: None,
+        results: vec![],
+        chosen: None,
+        error: None,
+        candidates: vec![],
+        notes: vec![],
+        traces: vec![],
+    }
+}
+
 /// Estimates one structure on its segments, with cross-validation.
 fn estimate_structure(
     ds: &Dataset,
@@ -234,69 +347,34 @@ fn estimate_structure(
     segs: &[&Segment],
     opts: &EstimateOptions,
 ) -> ModelEstimate {
-    let mut weak = Vec::new();
-    let segs: Vec<&Segment> = segs
-        .iter()
-        .copied()
-        .filter(|s| match weak_excitation(s) {
-            Some(why) => {
-                weak.push(why);
-                false
-            }
-            None => true,
-        })
-        .collect();
-    let segs = &segs[..];
-    let mut me = ModelEstimate {
-        model: st.name().into(),
-        family: st.family().into(),
-        equation: st.equation().into(),
-        output: st.output().name().into(),
-        segments: segs.iter().map(|s| s.index).collect(),
-        operating_speed_m_s: {
-            let v: Vec<f64> = segs
-                .iter()
-                .map(|s| s.operating_speed_m_s)
-                .filter(|v| v.is_finite())
-                .collect();
-            mean_std(&v).0
-        },
-        results: vec![],
-        chosen: None,
-        error: None,
-        notes: vec![],
-        traces: vec![],
-    };
-    let signals = st.signals();
+    match ModelData::new(ds, segs, &st.signals(), opts) {
+        Ok(data) => fit_model(ds, st, &data),
+        Err((weak, e)) => failed(st, segs, &weak, e),
+    }
+}
+
+fn failed(st: &dyn Structure, segs: &[&Segment], weak: &[String], e: String) -> ModelEstimate {
+    let mut me = empty_estimate(st, segs);
     me.notes
         .extend(weak.iter().map(|w| format!("left out: {w}")));
-    if segs.is_empty() {
-        me.error = Some(match weak.first() {
-            Some(w) => w.clone(),
-            None => "no maneuver in the log excites it; record the maneuvers of the autotune plan"
-                .into(),
-        });
-        return me;
-    }
-    if let Some(missing) = signals.iter().find(|s| ds.get(**s).is_none()) {
-        me.error = Some(format!("the log has no `{}` signal", missing.name()));
-        return me;
-    }
-    let all = pieces(ds, segs, &signals, opts, None);
-    if all.is_empty() {
-        me.error = Some(format!(
-            "no stretch of at least {:.0} s with every signal it needs ({}) in its maneuvers",
-            opts.min_piece_s,
-            signals
-                .iter()
-                .map(|s| s.name())
-                .collect::<Vec<_>>()
-                .join(", ")
-        ));
-        return me;
-    }
+    me.error = Some(e);
+    me
+}
+
+/// The held-out score a model is compared by: its chosen estimator's mean held-out Fit.
+fn score(me: &ModelEstimate) -> Option<f64> {
+    me.chosen_result().and_then(|r| r.fit.heldout_mean)
+}
+
+/// LS and IV estimates of a structure on its data, their Fit on all of it and on held-out data.
+fn fit_model(ds: &Dataset, st: &dyn Structure, data: &ModelData) -> ModelEstimate {
+    let mut me = empty_estimate(st, &data.segs);
+    me.operating_speed_m_s = data.operating_speed_m_s;
+    me.notes
+        .extend(data.weak.iter().map(|w| format!("left out: {w}")));
+    let all = &data.all;
     let reference = column_rms(&stack(all.iter().map(|p| st.rows(p, None)).collect()).0);
-    let (ls, iv) = match fit_pieces(st, &all, None) {
+    let (ls, iv) = match fit_pieces(st, all, None) {
         Ok(r) => r,
         Err(e) => {
             me.error = Some(e.to_string());
@@ -305,53 +383,38 @@ fn estimate_structure(
     };
     // Cross-validation folds: k-fold over maneuvers where there are several and every
     // training set is well-posed; otherwise the halves of each maneuver.
-    let mut folds: Vec<(Vec<Piece>, Vec<Piece>)> = Vec::new();
-    let mut scheme = String::new();
-    if segs.len() >= 2 {
-        let mut ok = true;
-        for s in segs {
-            let train: Vec<&Segment> = segs
-                .iter()
-                .filter(|o| o.index != s.index)
-                .copied()
-                .collect();
-            let tp = pieces(ds, &train, &signals, opts, None);
-            let vp = pieces(ds, &[s], &signals, opts, None);
-            if vp.is_empty() || fit_pieces(st, &tp, Some(&reference)).is_err() {
-                ok = false;
-                break;
-            }
-            folds.push((tp, vp));
-        }
-        if ok {
-            scheme = format!("k-fold over {} maneuvers", segs.len());
-        } else {
-            folds.clear();
-        }
-    }
-    if folds.is_empty() {
-        let a = pieces(ds, segs, &signals, opts, Some(false));
-        let b = pieces(ds, segs, &signals, opts, Some(true));
-        if !a.is_empty() && !b.is_empty() {
-            folds.push((a.clone(), b.clone()));
-            folds.push((b, a));
-            scheme = "halves of each maneuver (2-fold)".into();
-        } else {
-            scheme = "none (too little data to hold any out)".into();
-        }
-    }
+    let kfold_ok = !data.kfold.is_empty()
+        && data
+            .kfold
+            .iter()
+            .all(|(tp, _)| fit_pieces(st, tp, Some(&reference)).is_ok());
+    let (folds, scheme) = if kfold_ok {
+        (
+            &data.kfold,
+            format!("k-fold over {} maneuvers", data.segs.len()),
+        )
+    } else if !data.halves.is_empty() {
+        (&data.halves, "halves of each maneuver (2-fold)".to_string())
+    } else {
+        (
+            &data.halves,
+            "none (too little data to hold any out)".to_string(),
+        )
+    };
     let mut fold_fits: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
     // Held-out simulations, kept for the report: (estimator, piece, simulated).
     let mut heldout_sims: Vec<(Estimator, &Piece, Vec<f64>)> = Vec::new();
-    for (train, val) in &folds {
+    for (train, val) in folds {
         if let Ok((l, i)) = fit_pieces(st, train, Some(&reference)) {
-            if let Some(f) = fit_on(st, &l.theta, val) {
-                fold_fits.entry("LS").or_default().push(f);
-            }
+            fold_fits
+                .entry("LS")
+                .or_default()
+                .push(fit_on(st, &l.theta, val).unwrap_or(f64::NAN));
             if let Some(i) = &i {
-                if let Some(f) = fit_on(st, &i.theta, val) {
-                    fold_fits.entry("IV").or_default().push(f);
-                }
+                fold_fits
+                    .entry("IV")
+                    .or_default()
+                    .push(fit_on(st, &i.theta, val).unwrap_or(f64::NAN));
             }
             for p in val {
                 heldout_sims.push((Estimator::LS, p, st.simulate(&l.theta, p)));
@@ -363,8 +426,14 @@ fn estimate_structure(
     }
     for (est, e) in [(Estimator::LS, Some(&ls)), (Estimator::IV, iv.as_ref())] {
         let Some(e) = e else { continue };
-        let folds = fold_fits.get(est.as_str()).cloned().unwrap_or_default();
-        let (m, s) = mean_std(&folds);
+        let folds: Vec<f64> = fold_fits.get(est.as_str()).cloned().unwrap_or_default();
+        // A fold whose simulation diverged scores as a failure: the mean is NaN-free only when
+        // every fold simulated.
+        let (m, s) = if folds.iter().all(|f| f.is_finite()) {
+            mean_std(&folds)
+        } else {
+            (Some(f64::NEG_INFINITY), None)
+        };
         me.results.push(EstimatorResult {
             estimator: est,
             params: params_of(st, e),
@@ -373,11 +442,15 @@ fn estimate_structure(
             sigma2: e.sigma2,
             samples: e.n,
             fit: FitScores {
-                estimation: fit_on(st, &e.theta, &all),
-                heldout_mean: m,
+                estimation: fit_on(st, &e.theta, all),
+                heldout_mean: m.filter(|v| v.is_finite()),
                 heldout_std: s,
-                heldout_folds: folds,
+                heldout_folds: folds
+                    .iter()
+                    .map(|f| if f.is_finite() { *f } else { f64::NAN })
+                    .collect(),
                 scheme: scheme.clone(),
+                diverged_s: diverged_at(st, &e.theta, all, ds.h()),
             },
         });
     }
@@ -400,7 +473,7 @@ fn estimate_structure(
             simulated,
             heldout,
         };
-        for p in &all {
+        for p in all {
             me.traces.push(trace(p, st.simulate(&theta, p), false));
         }
         for (e, p, sim) in heldout_sims {
@@ -412,6 +485,271 @@ fn estimate_structure(
     me
 }
 
+/// Where the simulated output first diverged (s from the start of its piece), if it did.
+fn diverged_at(st: &dyn Structure, theta: &[f64], ps: &[Piece], h: f64) -> Option<f64> {
+    ps.iter().find_map(|p| {
+        st.simulate(theta, p)
+            .iter()
+            .position(|v| !v.is_finite())
+            .map(|k| k as f64 * st.period(h))
+    })
+}
+
+/// Keep the simpler unless the richer gains more than this many points of held-out Fit.
+pub const PARSIMONY_POINTS: f64 = 1.0;
+
+/// The actuator model from the data (METHOD.md §3.1): first order or the second-order servo,
+/// each with a dead time of 0 … `max_delay` samples and, where the data shows one, the rate
+/// limit; the simplest candidate within `PARSIMONY_POINTS` of the best held-out Fit is kept.
+fn select_actuator(
+    ds: &Dataset,
+    name: &'static str,
+    cmd: Signal,
+    fb: Signal,
+    segs: &[&Segment],
+    opts: &EstimateOptions,
+    rate_limit: Option<f64>,
+) -> ModelEstimate {
+    let max_delay = (0.15 * ds.rate_hz).round() as usize;
+    let mut cands = Vec::new();
+    for second in [false, true] {
+        for delay in 0..=max_delay {
+            for rl in [None, rate_limit] {
+                if rl.is_none() || rate_limit.is_some() {
+                    cands.push(Arx::actuator(name, cmd, fb, second, delay, rl));
+                }
+            }
+        }
+        if rate_limit.is_some() {
+            // [None, Some] both pushed above; a None limit twice is avoided by the filter.
+        }
+    }
+    cands.dedup_by(|a, b| a.na == b.na && a.delay == b.delay && a.rate_limit == b.rate_limit);
+    let data = match ModelData::new(ds, segs, &[cmd, fb], opts) {
+        Ok(d) => d,
+        Err((weak, e)) => return failed(&cands[0], segs, &weak, e),
+    };
+    let fitted: Vec<(Arx, ModelEstimate)> = cands
+        .into_iter()
+        .map(|c| {
+            let me = fit_model(ds, &c, &data);
+            (c, me)
+        })
+        .collect();
+    // A candidate without a continuous-time reading (e.g. a negative real pole) cannot be used.
+    let usable = |me: &ModelEstimate| {
+        me.error.is_none()
+            && me
+                .chosen_result()
+                .and_then(|r| r.value("time_constant_s"))
+                .is_some_and(|t| t.is_finite() && t > 0.0)
+    };
+    let best = fitted
+        .iter()
+        .filter(|(_, me)| usable(me))
+        .filter_map(|(_, me)| score(me))
+        .fold(f64::NEG_INFINITY, f64::max);
+    let pick = fitted
+        .iter()
+        .enumerate()
+        .filter(|(_, (_, me))| {
+            usable(me) && score(me).is_some_and(|s| s >= best - PARSIMONY_POINTS)
+        })
+        .min_by(|(_, (a, ma)), (_, (b, mb))| {
+            a.complexity().cmp(&b.complexity()).then(
+                score(mb)
+                    .unwrap_or(f64::MIN)
+                    .total_cmp(&score(ma).unwrap_or(f64::MIN)),
+            )
+        })
+        .map(|(i, _)| i);
+    let h = ds.h();
+    let candidates: Vec<Candidate> = fitted
+        .iter()
+        .enumerate()
+        .map(|(i, (c, me))| Candidate {
+            label: c.candidate_label(h),
+            heldout_fit: score(me),
+            chosen: Some(i) == pick,
+            verdict: if Some(i) == pick {
+                format!("kept: the simplest within {PARSIMONY_POINTS} point of the best held-out Fit ({best:.1} %)")
+            } else if !usable(me) {
+                me.error.clone().unwrap_or_else(|| "no continuous-time reading (a pole on the negative real axis)".into())
+            } else if score(me).is_some_and(|s| s >= best - PARSIMONY_POINTS) {
+                "as good, but a simpler one is".into()
+            } else {
+                format!("{:.1} points below the best", best - score(me).unwrap_or(f64::NAN))
+            },
+        })
+        .collect();
+    let Some(i) = pick else {
+        let mut me = fitted
+            .into_iter()
+            .next()
+            .map(|(_, me)| me)
+            .unwrap_or_else(|| empty_estimate(&Arx::actuator(name, cmd, fb, false, 0, None), segs));
+        me.error
+            .get_or_insert_with(|| "no actuator structure could be estimated".into());
+        me.candidates = candidates;
+        return me;
+    };
+    let (c, mut me) = fitted.into_iter().nth(i).expect("picked from the list");
+    me.notes.push(format!(
+        "structure from the data: {} ({} candidates, held-out Fit {:.1} %)",
+        c.candidate_label(h),
+        candidates.len(),
+        score(&me).unwrap_or(f64::NAN)
+    ));
+    me.candidates = candidates;
+    me
+}
+
+/// The nonlinear model's terms from the data: core terms whose input was not excited are dropped
+/// (and the model re-estimated without them); each coupling candidate the log can feed is added
+/// while it raises the held-out Fit by more than `PARSIMONY_POINTS` (forward selection).
+fn select_terms(
+    ds: &Dataset,
+    full: Nonlinear,
+    segs: &[&Segment],
+    opts: &EstimateOptions,
+) -> ModelEstimate {
+    let mut notes = Vec::new();
+    let mut candidates = Vec::new();
+    let core = full.clone().core();
+    // Candidates the log cannot feed are not tried.
+    let mut pool: Vec<Term> = Vec::new();
+    for t in full.terms.iter().filter(|t| t.candidate) {
+        match t.needs.iter().find(|s| ds.get(**s).is_none()) {
+            Some(s) => candidates.push(Candidate {
+                label: format!("+ {} ({})", t.name, t.expr),
+                heldout_fit: None,
+                chosen: false,
+                verdict: format!("not tried: the log has no `{}` signal", s.name()),
+            }),
+            None => pool.push(*t),
+        }
+    }
+    let mut with_pool = core.clone();
+    with_pool.terms.extend(pool.iter().copied());
+    let data = match ModelData::new(ds, segs, &with_pool.signals(), opts) {
+        Ok(d) => d,
+        Err(_) => match ModelData::new(ds, segs, &core.signals(), opts) {
+            // A candidate's signal has gaps where the core ones do not: try the core alone.
+            Ok(d) => {
+                pool.clear();
+                notes.push(
+                    "coupling candidates not tried: their signals do not cover the maneuvers"
+                        .into(),
+                );
+                d
+            }
+            Err((weak, e)) => return failed(&core, segs, &weak, e),
+        },
+    };
+    let mut base = core.clone();
+    base.terms.retain(|t| match not_excited(t, &data.all) {
+        Some(why) => {
+            notes.push(format!(
+                "{} ({}) dropped: {why}; the model is estimated without it",
+                t.name, t.expr
+            ));
+            false
+        }
+        None => true,
+    });
+    let mut me = fit_model(ds, &base, &data);
+    let mut current = score(&me);
+    loop {
+        let mut best: Option<(usize, ModelEstimate, f64)> = None;
+        for (i, t) in pool.iter().enumerate() {
+            let mut trial = base.clone();
+            trial.terms.push(*t);
+            let order = full.term_names();
+            trial
+                .terms
+                .sort_by_key(|x| order.iter().position(|n| *n == x.name));
+            let m = fit_model(ds, &trial, &data);
+            let gain = match (score(&m), current) {
+                (Some(s), Some(c)) => s - c,
+                (Some(_), None) => f64::INFINITY,
+                _ => f64::NEG_INFINITY,
+            };
+            candidates.push(Candidate {
+                label: format!("+ {} ({})", t.name, t.expr),
+                heldout_fit: score(&m),
+                chosen: false,
+                verdict: format!("{gain:+.1} points of held-out Fit"),
+            });
+            if m.error.is_none() && best.as_ref().is_none_or(|b| gain > b.2) {
+                best = Some((i, m, gain));
+            }
+        }
+        match best {
+            Some((i, m, gain)) if gain > PARSIMONY_POINTS => {
+                let t = pool.remove(i);
+                if let Some(c) = candidates
+                    .iter_mut()
+                    .rev()
+                    .find(|c| c.label.starts_with(&format!("+ {} ", t.name)))
+                {
+                    c.chosen = true;
+                    c.verdict.push_str(": kept");
+                }
+                base.terms.push(t);
+                let order = full.term_names();
+                base.terms
+                    .sort_by_key(|x| order.iter().position(|n| *n == x.name));
+                current = score(&m);
+                me = m;
+            }
+            _ => break,
+        }
+    }
+    notes.push(format!(
+        "terms from the data: {}",
+        base.terms
+            .iter()
+            .map(|t| format!("{} ({})", t.name, t.expr))
+            .collect::<Vec<_>>()
+            .join(", ")
+    ));
+    me.notes.extend(notes);
+    me.candidates = candidates;
+    me
+}
+
+/// Why a term's regressor was not excited on the model's data, if it was not.
+fn not_excited(t: &Term, ps: &[Piece]) -> Option<String> {
+    let mut vals = Vec::new();
+    let mut inputs = Vec::new();
+    for p in ps {
+        for k in 0..p.len() {
+            let get = |s: Signal| p.r(s).get(k).copied().unwrap_or(f64::NAN);
+            vals.push((t.f)(&get));
+            if let Some(e) = &t.excitation {
+                inputs.push((e.input)(&get));
+            }
+        }
+    }
+    if !vals.iter().any(|v| v.is_finite() && *v != 0.0) {
+        return Some("its regressor is zero throughout (the input was not excited)".into());
+    }
+    let e = t.excitation.as_ref()?;
+    let (_, sd) = mean_std(
+        &inputs
+            .into_iter()
+            .filter(|v| v.is_finite())
+            .collect::<Vec<_>>(),
+    );
+    let sd = sd.unwrap_or(0.0);
+    (sd < e.min_std).then(|| {
+        format!(
+            "{} barely varies (σ = {sd:.1} {}, at least {} {} needed: one propeller, or both propeller topics carry the same signal)",
+            e.what, e.unit, e.min_std, e.unit
+        )
+    })
+}
+
 /// IV is the default where it exists and does not score clearly worse on held-out data
 /// (2 points of Fit); otherwise LS.
 fn choose(results: &[EstimatorResult]) -> Option<Estimator> {
@@ -419,7 +757,11 @@ fn choose(results: &[EstimatorResult]) -> Option<Estimator> {
         results.iter().find(|r| r.estimator == e).map(|r| {
             r.fit
                 .heldout_mean
-                .or(r.fit.estimation)
+                .or(if r.fit.heldout_folds.is_empty() {
+                    r.fit.estimation
+                } else {
+                    None
+                })
                 .unwrap_or(f64::NEG_INFINITY)
         })
     };
@@ -432,6 +774,32 @@ fn choose(results: &[EstimatorResult]) -> Option<Estimator> {
         (Some(_), None) => Some(Estimator::LS),
         (None, Some(_)) => Some(Estimator::IV),
         (None, None) => None,
+    }
+}
+
+/// Notes a command that went beyond what the actuator reached (position saturation).
+fn note_saturation(
+    ds: &Dataset,
+    cmd: Signal,
+    fb: Signal,
+    me: &mut ModelEstimate,
+    show: impl Fn(f64) -> String,
+) {
+    let (Some(c), Some(f)) = (ds.get(cmd), ds.get(fb)) else {
+        return;
+    };
+    let max_abs = |v: &[f64]| {
+        v.iter()
+            .filter(|v| v.is_finite())
+            .fold(0.0f64, |m, v| m.max(v.abs()))
+    };
+    let (maxc, maxf) = (max_abs(c), max_abs(f));
+    if maxc > 1.05 * maxf && maxf > 0.0 {
+        me.notes.push(format!(
+            "saturation: commands reach {}, the actuator only {}",
+            show(maxc),
+            show(maxf)
+        ));
     }
 }
 
@@ -487,13 +855,12 @@ fn set_truth(me: &mut ModelEstimate, values: &[(&str, f64)]) {
 fn add_linearised(
     lin: &mut ModelEstimate,
     nl: &ModelEstimate,
-    read_off: impl Fn(&[f64], f64) -> Option<Vec<Param>>,
+    read_off: impl Fn(&super::models::Named, f64) -> Option<Vec<Param>>,
 ) {
     let (Some(r), Some(u0)) = (nl.chosen_result(), lin.operating_speed_m_s) else {
         return;
     };
-    let th: Vec<f64> = r.params.iter().map(|p| p.value).collect();
-    if let Some(derived) = read_off(&th, u0) {
+    if let Some(derived) = read_off(&r.named(), u0) {
         lin.results.push(EstimatorResult {
             estimator: Estimator::Linearised,
             params: vec![],
@@ -526,45 +893,42 @@ pub fn estimate(ds: &Dataset, segs: &Segments, log_sha256: &str, opts: &Estimate
     let mut models = Vec::new();
     let mut warnings = Vec::new();
     let truth = ds.truth_parameters().and_then(Truth::from_toml);
+    let observed = observe(ds, segs);
+    let one_propeller = observed.propellers == Some(1);
+    let single;
+    let ds = if one_propeller {
+        warnings.push(
+            "the log has one propeller (no n2/n2_cmd): the models use it as the only thruster, and the differential-thrust term drops out".into(),
+        );
+        single = with_one_propeller(ds);
+        &single
+    } else {
+        ds
+    };
 
-    // Actuators (seed 2.32–2.33).
+    // Actuators (seed 2.32–2.33): the structure of each from the data.
     let prop_segs = of_kinds(segs, &[Speed, Differential]);
     for (name, cmd, fb) in [
         ("propeller1", Signal::N1Cmd, Signal::N1),
         ("propeller2", Signal::N2Cmd, Signal::N2),
     ] {
-        let st = Arx {
-            name,
-            family: "actuator",
-            equation: "n[k+1] = -a1_z n[k] + b1_z n_ref[k]  (n' = (n_ref - n)/tau_n)",
-            input: cmd,
-            output: fb,
-            na: 1,
-            nb: 1,
-            offset: false,
-            continuous: "first_order",
-            max_rate: None,
-            decimate: 1,
-        };
-        let mut me = estimate_structure(ds, &st, &prop_segs, opts);
+        if one_propeller && name == "propeller2" {
+            continue;
+        }
+        let limit = rate_limit(ds, fb, &prop_segs);
+        let mut me = select_actuator(ds, name, cmd, fb, &prop_segs, opts, limit);
         if let Some(t) = &truth {
-            set_truth(&mut me, &[("tau", t.propeller_tau()), ("K", 1.0)]);
+            set_truth(
+                &mut me,
+                &[
+                    ("tau", t.propeller_tau()),
+                    ("time_constant_s", t.propeller_tau()),
+                    ("K", 1.0),
+                    ("delay_s", 0.0),
+                ],
+            );
         }
-        if let (Some(c), Some(f)) = (ds.get(cmd), ds.get(fb)) {
-            let maxc = c
-                .iter()
-                .filter(|v| v.is_finite())
-                .fold(0.0f64, |m, v| m.max(v.abs()));
-            let maxf = f
-                .iter()
-                .filter(|v| v.is_finite())
-                .fold(0.0f64, |m, v| m.max(v.abs()));
-            if maxc > 1.05 * maxf && maxf > 0.0 {
-                me.notes.push(format!(
-                    "saturation: commands reach {maxc:.0} RPM, the propeller only {maxf:.0} RPM"
-                ));
-            }
-        }
+        note_saturation(ds, cmd, fb, &mut me, |v| format!("{v:.0} RPM"));
         models.push(me);
     }
     for (name, cmd, fb, kind) in [
@@ -573,23 +937,10 @@ pub fn estimate(ds: &Dataset, segs: &Segments, log_sha256: &str, opts: &Estimate
     ] {
         let fin_segs = of_kinds(segs, &[kind]);
         let limit = rate_limit(ds, fb, &fin_segs);
-        let st = Arx {
-            name,
-            family: "actuator",
-            equation: "d[k+1] = -a1_z d[k] - a2_z d[k-1] + b1_z d_ref[k] + b2_z d_ref[k-1]  (d'' = (-d' + k (d_ref - d))/tau)",
-            input: cmd,
-            output: fb,
-            na: 2,
-            nb: 2,
-            offset: false,
-            continuous: "servo",
-            max_rate: limit.map(|l| 0.7 * l),
-            decimate: 1,
-        };
-        let mut me = estimate_structure(ds, &st, &fin_segs, opts);
+        let mut me = select_actuator(ds, name, cmd, fb, &fin_segs, opts, limit);
         if let Some(l) = limit {
             me.notes.push(format!(
-                "rate limit found: {:.1} deg/s (rows touching rates above 70 % of it left out of the fit)",
+                "rate limit found: {:.1} deg/s (where the observed rates pile up)",
                 l.to_degrees()
             ));
             for r in me.results.iter_mut() {
@@ -601,45 +952,23 @@ pub fn estimate(ds: &Dataset, segs: &Segments, log_sha256: &str, opts: &Estimate
                 ));
             }
         }
-        if let (Some(c), Some(f)) = (ds.get(cmd), ds.get(fb)) {
-            let maxc = c
-                .iter()
-                .filter(|v| v.is_finite())
-                .fold(0.0f64, |m, v| m.max(v.abs()));
-            let maxf = f
-                .iter()
-                .filter(|v| v.is_finite())
-                .fold(0.0f64, |m, v| m.max(v.abs()));
-            if maxc > 1.05 * maxf && maxf > 0.0 {
-                me.notes.push(format!(
-                    "position saturation: commands reach {:.1} deg, the fin only {:.1} deg",
-                    maxc.to_degrees(),
-                    maxf.to_degrees()
-                ));
-            }
-        }
+        note_saturation(ds, cmd, fb, &mut me, |v| {
+            format!("{:.1} deg", v.to_degrees())
+        });
         if let Some(t) = &truth {
-            let (tau, k) = t.servo();
-            let mut v = vec![("tau", tau), ("k", k), ("dc_gain", 1.0)];
-            if limit.is_some() {
-                v.push((
-                    "rate_limit",
-                    t.vehicle.params.servo.rate_limit_deg_s.to_radians(),
-                ));
-            }
-            set_truth(&mut me, &v);
+            set_truth(&mut me, &t.fin_truth(limit.is_some()));
         }
         models.push(me);
     }
 
-    // Nonlinear decoupled models (METHOD.md §3.2).
+    // Nonlinear decoupled models (METHOD.md §3.2), their terms from the data.
     let speed = of_kinds(segs, &[Speed]);
     let pitch = of_kinds(segs, &[Pitch]);
     let yaw = of_kinds(segs, &[Yaw, Differential]);
-    let surge = estimate_structure(ds, &Surge, &speed, opts);
-    let pitch_nl = estimate_structure(ds, &structures::Pitch, &pitch, opts);
-    let yaw_nl = estimate_structure(ds, &structures::Yaw, &yaw, opts);
-    let heave = estimate_structure(ds, &Heave, &pitch, opts);
+    let surge = select_terms(ds, structures::surge(), &speed, opts);
+    let pitch_nl = select_terms(ds, structures::pitch(), &pitch, opts);
+    let yaw_nl = select_terms(ds, structures::yaw(), &yaw, opts);
+    let heave = select_terms(ds, structures::heave(), &pitch, opts);
 
     // Linear loop models (METHOD.md §3.3): ARX, and read off the nonlinear models.
     let arx1 = |name, input, output, eq| Arx {
@@ -654,6 +983,8 @@ pub fn estimate(ds: &Dataset, segs: &Segments, log_sha256: &str, opts: &Estimate
         continuous: "first_order",
         max_rate: None,
         decimate: LINEAR_DECIMATION,
+        delay: 0,
+        rate_limit: None,
     };
     let mut speed_lin = estimate_structure(
         ds,
@@ -673,6 +1004,8 @@ pub fn estimate(ds: &Dataset, segs: &Segments, log_sha256: &str, opts: &Estimate
         continuous: "pitch",
         max_rate: None,
         decimate: LINEAR_DECIMATION,
+        delay: 0,
+        rate_limit: None,
     };
     let mut pitch_lin = estimate_structure(ds, &pitch_arx, &pitch, opts);
     let mut heading_lin = estimate_structure(
@@ -745,5 +1078,61 @@ pub fn estimate(ds: &Dataset, segs: &Segments, log_sha256: &str, opts: &Estimate
         models,
         warnings,
         truth_parameters: ds.truth_parameters().map(|s| s.to_string()),
+        declared_limits: ds.declared_limits(),
+        observed,
     }
+}
+
+/// The range of the vehicle the log shows: commands, speeds, propellers.
+fn observe(ds: &Dataset, segs: &Segments) -> Observed {
+    let finite = |s: Signal| -> Vec<f64> {
+        ds.get(s)
+            .map(|v| v.iter().copied().filter(|x| x.is_finite()).collect())
+            .unwrap_or_default()
+    };
+    let mut rpm = finite(Signal::N1Cmd);
+    rpm.extend(finite(Signal::N2Cmd));
+    let mut fins = finite(Signal::RudderCmd);
+    fins.extend(finite(Signal::ElevatorCmd));
+    let mut speeds: Vec<f64> = Vec::new();
+    if let Some(u) = ds.get(Signal::U) {
+        for s in of_kinds(segs, &[ManeuverKind::Speed]) {
+            let (a, b) = (ds.index(s.start_s), ds.index(s.end_s));
+            speeds.extend(u[a..=b].iter().copied().filter(|x| x.is_finite()));
+        }
+    }
+    speeds.sort_by(|a, b| a.total_cmp(b));
+    let pct = |q: f64| speeds[((speeds.len() - 1) as f64 * q) as usize];
+    let has = |s: Signal| ds.get(s).is_some_and(|v| v.iter().any(|x| x.is_finite()));
+    Observed {
+        rpm_command_range: (!rpm.is_empty()).then(|| {
+            [
+                rpm.iter().copied().fold(f64::INFINITY, f64::min),
+                rpm.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            ]
+        }),
+        fin_command_max_deg: (!fins.is_empty())
+            .then(|| fins.iter().fold(0.0f64, |m, v| m.max(v.abs())).to_degrees()),
+        speed_range_m_s: (speeds.len() > 10).then(|| [pct(0.01), pct(0.99)]),
+        propellers: match (
+            has(Signal::N1) || has(Signal::N1Cmd),
+            has(Signal::N2) || has(Signal::N2Cmd),
+        ) {
+            (true, true) => Some(2),
+            (true, false) => Some(1),
+            _ => None,
+        },
+    }
+}
+
+/// A one-propeller log as the models read it: the one thruster stands for both, so the mean
+/// thrust term is its own and the differential one is zero.
+fn with_one_propeller(ds: &Dataset) -> Dataset {
+    let mut d = ds.clone();
+    for (from, to) in [(Signal::N1, Signal::N2), (Signal::N1Cmd, Signal::N2Cmd)] {
+        if let Some(v) = ds.get(from) {
+            d.signals.insert(to, v.to_vec());
+        }
+    }
+    d
 }

@@ -1,7 +1,7 @@
 //! Linear models at an operating point (METHOD.md §3.3): continuous-time parameters of ARX
 //! models through their poles and DC gain, and the same read off the linearised nonlinear models.
 
-use super::models::Param;
+use super::models::{Named, Param};
 use super::structures::Arx;
 
 fn param(name: &str, unit: &str, meaning: &str, value: f64, std_err: f64) -> Param {
@@ -43,7 +43,8 @@ fn continuous_values(arx: &Arx, th: &[f64], h: f64) -> Option<Vec<f64>> {
             if !(z > 0.0 && z < 1.0) {
                 return None;
             }
-            Some(vec![-h / z.ln(), th[1] / (1.0 - z)])
+            let tau = -h / z.ln();
+            Some(vec![tau, th[1] / (1.0 - z), tau])
         }
         ("servo", 2, _) | ("pitch", 2, _) => {
             let [p1, p2] = poles2(th[0], th[1], h)?;
@@ -55,7 +56,7 @@ fn continuous_values(arx: &Arx, th: &[f64], h: f64) -> Option<Vec<f64>> {
             if arx.continuous == "servo" {
                 // δ̈ = (−δ̇ + k(δ_ref − δ))/τ: s² + s/τ + k/τ → τ = −1/Σs, k = τ·Πs.
                 let tau = -1.0 / sum;
-                Some(vec![tau, tau * prod, dc])
+                Some(vec![tau, tau * prod, dc, t63_second_order(sum, prod)?])
             } else {
                 // K/(1 + a1 s + a2 s²): a2 = 1/Πs, a1 = −Σs/Πs.
                 Some(vec![dc, -sum / prod, 1.0 / prod])
@@ -63,6 +64,52 @@ fn continuous_values(arx: &Arx, th: &[f64], h: f64) -> Option<Vec<f64>> {
         }
         _ => None,
     }
+}
+
+/// Time to 63 % of the unit step of Πs/(s² − Σs·s + Πs) (two stable poles, real or a complex
+/// pair), s: the response y(t) = 1 − (p2·e^{p1 t} − p1·e^{p2 t})/(p2 − p1) solved by bisection
+/// before its first peak.
+pub fn t63_second_order(sum: f64, prod: f64) -> Option<f64> {
+    if !(sum < 0.0 && prod > 0.0) {
+        return None;
+    }
+    let wn = prod.sqrt();
+    let zeta = -sum / (2.0 * wn);
+    let y = |t: f64| {
+        if (zeta - 1.0).abs() < 1e-9 {
+            1.0 - (-wn * t).exp() * (1.0 + wn * t)
+        } else if zeta > 1.0 {
+            let d = wn * (zeta * zeta - 1.0).sqrt();
+            let (p1, p2) = (-zeta * wn + d, -zeta * wn - d);
+            1.0 - (p2 * (p1 * t).exp() - p1 * (p2 * t).exp()) / (p2 - p1)
+        } else {
+            let wd = wn * (1.0 - zeta * zeta).sqrt();
+            1.0 - (-zeta * wn * t).exp() * ((wd * t).cos() + zeta * wn / wd * (wd * t).sin())
+        }
+    };
+    // The response rises monotonically up to its first peak (at π/ω_d, or never when real).
+    let mut hi = if zeta < 1.0 {
+        std::f64::consts::PI / (wn * (1.0 - zeta * zeta).sqrt())
+    } else {
+        50.0 / (-sum)
+    };
+    let target = 1.0 - (-1.0f64).exp();
+    if y(hi) < target {
+        hi *= 4.0;
+        if y(hi) < target {
+            return None;
+        }
+    }
+    let mut lo = 0.0;
+    for _ in 0..80 {
+        let mid = 0.5 * (lo + hi);
+        if y(mid) < target {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Some(0.5 * (lo + hi))
 }
 
 /// Derived continuous parameters with standard errors by first-order propagation of the
@@ -100,7 +147,23 @@ pub fn arx_derived(arx: &Arx, th: &[f64], cov: &[f64], h: f64) -> Vec<Param> {
         })
         .collect();
     let (iu, ou) = (arx.input.unit(), arx.output.unit());
-    match arx.continuous {
+    let t63 = |i: usize| {
+        param(
+            "time_constant_s",
+            "s",
+            "time to 63 % of a unit step, after the dead time",
+            v[i],
+            se[i],
+        )
+    };
+    let delay = param(
+        "delay_s",
+        "s",
+        "dead time (whole samples)",
+        arx.delay as f64 * h,
+        0.0,
+    );
+    let mut out = match arx.continuous {
         "first_order" => vec![
             param("tau", "s", "time constant, -h/ln(-a1_z)", v[0], se[0]),
             param(
@@ -121,6 +184,7 @@ pub fn arx_derived(arx: &Arx, th: &[f64], cov: &[f64], h: f64) -> Vec<Param> {
             ),
             param("k", "1/s", "servo k of seed 2.33", v[1], se[1]),
             param("dc_gain", "1", "static gain", v[2], se[2]),
+            t63(3),
         ],
         _ => vec![
             param(
@@ -145,38 +209,53 @@ pub fn arx_derived(arx: &Arx, th: &[f64], cov: &[f64], h: f64) -> Vec<Param> {
                 se[2],
             ),
         ],
+    };
+    if arx.family == "actuator" {
+        if arx.continuous == "first_order" {
+            out.push(t63(2));
+        }
+        out.push(delay);
     }
+    out
+}
+
+/// A nonlinear model's parameters by name (a term left out reads as zero).
+fn th(p: &Named, name: &str) -> f64 {
+    p.get(name).copied().unwrap_or(0.0)
 }
 
 /// Speed loop from the surge model at u0: T_u = −1/(θ1 + 2θ2u0), with the steady propeller
 /// speed n0 = sqrt(−(θ1u0 + θ2u0²)/θ3) and K_u = 2θ3n0·T_u (per RPM of both propellers).
-pub fn speed_from_surge(th: &[f64], u0: f64) -> Option<(f64, f64, f64)> {
-    let slope = th[0] + 2.0 * th[1] * u0.abs();
-    let n2 = -(th[0] * u0 + th[1] * u0 * u0.abs()) / th[2];
+pub fn speed_from_surge(p: &Named, u0: f64) -> Option<(f64, f64, f64)> {
+    let (t1, t2, t3) = (th(p, "th1"), th(p, "th2"), th(p, "th3"));
+    let slope = t1 + 2.0 * t2 * u0.abs();
+    let n2 = -(t1 * u0 + t2 * u0 * u0.abs()) / t3;
     if !(slope < 0.0) || !(n2 > 0.0) {
         return None;
     }
     let t = -1.0 / slope;
     let n0 = n2.sqrt();
-    Some((2.0 * th[2] * n0 * t, t, n0))
+    Some((2.0 * t3 * n0 * t, t, n0))
 }
 
 /// Pitch loop from the pitch model at u0 (sin θ ≈ θ, q ≈ 0): a2 = −1/θ3, a1 = θ1/θ3,
 /// K = −θ4u0²/θ3.
-pub fn pitch_from_nonlinear(th: &[f64], u0: f64) -> Option<(f64, f64, f64)> {
-    if !(th[2] < 0.0) {
+pub fn pitch_from_nonlinear(p: &Named, u0: f64) -> Option<(f64, f64, f64)> {
+    let (t1, t3, t4) = (th(p, "th1"), th(p, "th3"), th(p, "th4"));
+    if !(t3 < 0.0) {
         return None;
     }
-    Some((-th[3] * u0 * u0 / th[2], th[0] / th[2], -1.0 / th[2]))
+    Some((-t4 * u0 * u0 / t3, t1 / t3, -1.0 / t3))
 }
 
 /// Heading loop from the yaw model at u0 (r ≈ 0): T = −1/θ1, K = θ3u0²·T.
-pub fn heading_from_yaw(th: &[f64], u0: f64) -> Option<(f64, f64)> {
-    if !(th[0] < 0.0) {
+pub fn heading_from_yaw(p: &Named, u0: f64) -> Option<(f64, f64)> {
+    let (t1, t3) = (th(p, "th1"), th(p, "th3"));
+    if !(t1 < 0.0) {
         return None;
     }
-    let t = -1.0 / th[0];
-    Some((th[2] * u0 * u0 * t, t))
+    let t = -1.0 / t1;
+    Some((t3 * u0 * u0 * t, t))
 }
 
 #[cfg(test)]
@@ -197,6 +276,8 @@ mod tests {
             continuous: kind,
             max_rate: None,
             decimate: 1,
+            delay: 0,
+            rate_limit: None,
         }
     }
 
@@ -223,9 +304,36 @@ mod tests {
     }
 
     #[test]
+    fn t63_matches_a_fine_simulation() {
+        // Independent check: integrate ÿ = ω²(1 − y) − 2ζω ẏ finely and find y = 1 − 1/e.
+        for (wn, zeta) in [(10.0f64, 0.8f64), (5.0, 1.0), (3.0, 2.5), (20.0, 0.3)] {
+            let (mut y, mut yd, mut t, dt) = (0.0f64, 0.0f64, 0.0f64, 1e-6);
+            while y < 1.0 - (-1.0f64).exp() {
+                let ydd = wn * wn * (1.0 - y) - 2.0 * zeta * wn * yd;
+                yd += dt * ydd;
+                y += dt * yd;
+                t += dt;
+            }
+            let got = t63_second_order(-2.0 * zeta * wn, wn * wn).unwrap();
+            assert!(
+                (got - t).abs() < 1e-4 * t.max(0.01) + 2e-6,
+                "wn {wn} zeta {zeta}: {got} vs {t}"
+            );
+        }
+        // First order reported as τ.
+        let (tau, h) = (0.1f64, 0.05);
+        let a = (-h / tau).exp();
+        let v = continuous_values(&arx("first_order", 1, 1), &[-a, 1.0 - a], h).unwrap();
+        assert!((v[2] - tau).abs() < 1e-12);
+    }
+
+    #[test]
     fn linearised_surge_matches_a_hand_computation() {
         // u̇ = −0.1u − 0.15|u|u + 5e-7 n²: at u0 = 1.5, n0² = (0.15 + 0.3375)/5e-7.
-        let th = [-0.1, -0.15, 5e-7];
+        let th: Named = [("th1", -0.1), ("th2", -0.15), ("th3", 5e-7)]
+            .iter()
+            .map(|(n, v)| (n.to_string(), *v))
+            .collect();
         let (k, t, n0) = speed_from_surge(&th, 1.5).unwrap();
         assert!((t - 1.0 / 0.55).abs() < 1e-12);
         assert!((n0 - (0.4875f64 / 5e-7).sqrt()).abs() < 1e-9);

@@ -291,7 +291,14 @@ pub fn load(paths: &[PathBuf], opts: &LoadOptions) -> anyhow::Result<Dataset> {
         .map(|p| p.display().to_string())
         .collect::<Vec<_>>()
         .join(", ");
-    Ok(build(ex, t0, source, opts.rate_hz))
+    let mut ds = build(ex, t0, source, opts.rate_hz);
+    if let Some(l) = opts.map.limits.as_ref().filter(|l| !l.is_empty()) {
+        // The topic map's limits are the user's word for this log: they replace the log's own.
+        let mut md = l.to_metadata();
+        md.insert("source".into(), format!("topic map `{}`", opts.map.name));
+        ds.metadata.insert("limits".into(), md);
+    }
+    Ok(ds)
 }
 
 fn build(ex: Extracted, t0: u64, source: String, rate_hz: f64) -> Dataset {
@@ -372,6 +379,7 @@ fn build(ex: Extracted, t0: u64, source: String, rate_hz: f64) -> Dataset {
             ));
         }
     }
+    let metadata = ex.metadata;
     Dataset {
         source,
         rate_hz,
@@ -379,7 +387,7 @@ fn build(ex: Extracted, t0: u64, source: String, rate_hz: f64) -> Dataset {
         len,
         signals,
         annotations: ex.annotations.into_iter().map(|(_, a)| a).collect(),
-        metadata: ex.metadata,
+        metadata,
         issues,
         warnings,
     }

@@ -20,7 +20,10 @@ pub mod nan_as_null {
 }
 
 /// The models file's format version; `tune` refuses others.
-pub const MODELS_FORMAT_VERSION: u32 = 1;
+pub const MODELS_FORMAT_VERSION: u32 = 2;
+
+/// A model's parameters by name.
+pub type Named = std::collections::BTreeMap<String, f64>;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Estimator {
@@ -66,6 +69,10 @@ pub struct FitScores {
     pub heldout_folds: Vec<f64>,
     /// How the data was split: `k-fold over N maneuvers` or `halves of each maneuver`.
     pub scheme: String,
+    /// Where the simulated output of the model on all its data diverged (s from the start of
+    /// the piece), if it did: such a model scores as a failure.
+    #[serde(default)]
+    pub diverged_s: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -101,12 +108,27 @@ pub struct ModelEstimate {
     /// Why the model could not be estimated.
     #[serde(default)]
     pub error: Option<String>,
+    /// The structures that were tried (actuator orders, dead times, rate limits; coupling
+    /// terms) with their held-out Fit, and which one was kept.
+    #[serde(default)]
+    pub candidates: Vec<Candidate>,
     #[serde(default)]
     pub notes: Vec<String>,
     /// Measured and simulated outputs per maneuver piece (for the report; not written to
     /// models.json).
     #[serde(skip)]
     pub traces: Vec<Trace>,
+}
+
+/// One structure tried for a model, scored by the held-out Fit of its chosen estimator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Candidate {
+    /// What it is, e.g. `second order, dead time 50 ms` or `+ th_uw (u w)`.
+    pub label: String,
+    pub heldout_fit: Option<f64>,
+    pub chosen: bool,
+    /// Why it was kept or not.
+    pub verdict: String,
 }
 
 /// A model's simulated output beside the measured one on a piece of a maneuver.
@@ -142,6 +164,13 @@ impl EstimatorResult {
     pub fn value(&self, name: &str) -> Option<f64> {
         self.param(name).map(|p| p.value)
     }
+    /// The estimated parameters (not the derived ones) by name.
+    pub fn named(&self) -> Named {
+        self.params
+            .iter()
+            .map(|p| (p.name.clone(), p.value))
+            .collect()
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -158,6 +187,84 @@ pub struct Models {
     /// gains against this truth.
     #[serde(default)]
     pub truth_parameters: Option<String>,
+    /// The vehicle's limits as the log's metadata or the topic map declare them.
+    #[serde(default)]
+    pub declared_limits: Option<DeclaredLimits>,
+    /// What the log shows of the vehicle's range.
+    #[serde(default)]
+    pub observed: Observed,
+}
+
+/// A vehicle's actuator limits as a vehicle team declares them (a `[limits]` table of a spec,
+/// topic map or CSV map, or the `limits` metadata record of a log).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LimitsTable {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_rpm: Option<f64>,
+    /// The lowest propeller command, RPM (0 for a propeller that cannot reverse).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_rpm: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fin_limit_deg: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fin_rate_deg_s: Option<f64>,
+}
+
+impl LimitsTable {
+    /// From a metadata record (string values); unknown keys are ignored.
+    pub fn from_metadata(m: &std::collections::BTreeMap<String, String>) -> LimitsTable {
+        let num = |k: &str| {
+            m.get(k)
+                .and_then(|v| v.trim().parse::<f64>().ok())
+                .filter(|v| v.is_finite())
+        };
+        LimitsTable {
+            max_rpm: num("max_rpm"),
+            min_rpm: num("min_rpm"),
+            fin_limit_deg: num("fin_limit_deg"),
+            fin_rate_deg_s: num("fin_rate_deg_s"),
+        }
+    }
+    /// As a metadata record.
+    pub fn to_metadata(&self) -> std::collections::BTreeMap<String, String> {
+        [
+            ("max_rpm", self.max_rpm),
+            ("min_rpm", self.min_rpm),
+            ("fin_limit_deg", self.fin_limit_deg),
+            ("fin_rate_deg_s", self.fin_rate_deg_s),
+        ]
+        .iter()
+        .filter_map(|(k, v)| v.map(|v| (k.to_string(), v.to_string())))
+        .collect()
+    }
+    pub fn is_empty(&self) -> bool {
+        *self == LimitsTable::default()
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct DeclaredLimits {
+    pub limits: LimitsTable,
+    /// Where they were declared (`the log's metadata`, `topic map NAME`).
+    pub source: String,
+}
+
+/// The vehicle's range as the log shows it.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Observed {
+    /// Largest and smallest propeller command, RPM.
+    #[serde(default)]
+    pub rpm_command_range: Option<[f64; 2]>,
+    /// Largest |fin command|, deg.
+    #[serde(default)]
+    pub fin_command_max_deg: Option<f64>,
+    /// Surge speed range in the speed maneuvers (1st and 99th percentile), m/s.
+    #[serde(default)]
+    pub speed_range_m_s: Option<[f64; 2]>,
+    /// Number of propellers the log carries.
+    #[serde(default)]
+    pub propellers: Option<u32>,
 }
 
 impl Models {

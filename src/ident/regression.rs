@@ -174,10 +174,18 @@ pub fn instrumental_variables(
 /// Fit in percent (seed eq. 2.42): 100·(1 − ‖y − ŷ‖/‖y − mean(y)‖). Samples where either is
 /// not finite are left out; with no variation in y the fit is undefined (None).
 pub fn fit_percent(y: &[f64], yhat: &[f64]) -> Option<f64> {
+    // A simulation that diverged (non-finite where a measurement exists) fails: it is not
+    // scored on the part before it diverged.
+    if y.iter()
+        .zip(yhat)
+        .any(|(a, b)| a.is_finite() && !b.is_finite())
+    {
+        return None;
+    }
     let pairs: Vec<(f64, f64)> = y
         .iter()
         .zip(yhat)
-        .filter(|(a, b)| a.is_finite() && b.is_finite())
+        .filter(|(a, _)| a.is_finite())
         .map(|(a, b)| (*a, *b))
         .collect();
     if pairs.len() < 2 {

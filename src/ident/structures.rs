@@ -23,10 +23,10 @@ impl Piece {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
-    fn r(&self, s: Signal) -> &[f64] {
+    pub fn r(&self, s: Signal) -> &[f64] {
         self.raw.get(&s).map(|v| v.as_slice()).unwrap_or(&[])
     }
-    fn f(&self, s: Signal) -> &[f64] {
+    pub fn f(&self, s: Signal) -> &[f64] {
         self.filt.get(&s).map(|v| v.as_slice()).unwrap_or(&[])
     }
 }
@@ -49,7 +49,7 @@ const fn spec(name: &'static str, unit: &'static str, meaning: &'static str) -> 
 pub trait Structure {
     fn name(&self) -> &'static str;
     fn family(&self) -> &'static str;
-    fn equation(&self) -> &'static str;
+    fn equation(&self) -> String;
     /// The output the Fit is computed on.
     fn output(&self) -> Signal;
     fn params(&self) -> Vec<ParamSpec>;
@@ -110,271 +110,418 @@ fn continuous_rows(
     (phi, y)
 }
 
-/// Integrates ẋ = f(k, x) by Heun's method with inputs held over each step, from x0.
-fn integrate(n: usize, h: f64, x0: f64, f: impl Fn(usize, f64) -> f64) -> Vec<f64> {
-    let mut out = Vec::with_capacity(n);
-    let mut x = x0;
-    for k in 0..n {
-        out.push(x);
-        let k1 = f(k, x);
-        let k2 = f(k, x + h * k1);
-        x += 0.5 * h * (k1 + k2);
-        if !x.is_finite() || x.abs() > 1e6 {
-            x = f64::NAN;
-        }
-    }
-    out
+/// One term of a nonlinear model's right-hand side ẋ = Σ θ_i·f_i (seed 2.37): the regressor, its
+/// parameter's name, unit and physical meaning. The same definition forms the regression rows,
+/// simulates the model from measured inputs, and drives the identified model in closed loop.
+#[derive(Clone, Copy)]
+pub struct Term {
+    /// The parameter's name (`th1` …, and `th_uw`, `th_pr`, … for the coupling candidates).
+    pub name: &'static str,
+    /// The regressor as written in the equation, e.g. `u^2 de`.
+    pub expr: &'static str,
+    pub unit: &'static str,
+    pub meaning: &'static str,
+    /// The signals it reads besides the model's state.
+    pub needs: &'static [Signal],
+    /// The regressor's value; `x` reads a signal (the model's state and, for pitch, θ, may be
+    /// simulated ones).
+    pub f: fn(&dyn Fn(Signal) -> f64) -> f64,
+    /// A coupling candidate (seed 2.37): kept only when it raises the held-out Fit.
+    pub candidate: bool,
+    /// The input whose variation excites the term, with the least σ that counts as excited
+    /// (e.g. the propeller difference for differential thrust).
+    pub excitation: Option<Excitation>,
 }
 
-/// Propellers: feedback if measured, else command.
-fn thrust_inputs(p: &Piece, filtered: bool) -> (&[f64], &[f64]) {
-    let pick = |s: Signal| if filtered { p.f(s) } else { p.r(s) };
-    (pick(Signal::N1), pick(Signal::N2))
+#[derive(Clone, Copy)]
+pub struct Excitation {
+    pub what: &'static str,
+    pub unit: &'static str,
+    pub min_std: f64,
+    pub input: fn(&dyn Fn(Signal) -> f64) -> f64,
 }
 
-/// Surge (METHOD.md §3.2, seed 2.37a): u̇ = θ1·u + θ2·|u|u + θ3·(|n1|n1 + |n2|n2)/2.
-pub struct Surge;
+/// A nonlinear decoupled model (METHOD.md §3.2): ẋ = Σ θ_i·f_i over its active terms, with the
+/// pitch kinematics θ̇ = q cos φ − r sin φ where the output is θ.
+#[derive(Clone)]
+pub struct Nonlinear {
+    pub name: &'static str,
+    /// The state the equation integrates (u, q, r or w).
+    pub state: Signal,
+    /// The output whose Fit is scored.
+    pub output: Signal,
+    pub terms: Vec<Term>,
+}
 
-impl Structure for Surge {
-    fn name(&self) -> &'static str {
-        "surge"
-    }
-    fn family(&self) -> &'static str {
-        "nonlinear"
-    }
-    fn equation(&self) -> &'static str {
-        "u' = th1 u + th2 |u|u + th3 (|n1|n1 + |n2|n2)/2"
-    }
-    fn output(&self) -> Signal {
-        Signal::U
-    }
-    fn params(&self) -> Vec<ParamSpec> {
-        vec![
-            spec(
+use Signal as S;
+
+fn n1n1(x: &dyn Fn(Signal) -> f64) -> f64 {
+    sq(x(S::N1))
+}
+fn n2n2(x: &dyn Fn(Signal) -> f64) -> f64 {
+    sq(x(S::N2))
+}
+
+/// Surge (seed 2.37a): u̇ = θ1·u + θ2·|u|u + θ3·(|n1|n1 + |n2|n2)/2.
+pub fn surge() -> Nonlinear {
+    Nonlinear {
+        name: "surge",
+        state: S::U,
+        output: S::U,
+        terms: vec![
+            term(
                 "th1",
+                "u",
                 "1/s",
                 "X_u/(m - X_udot), with the thrust's speed dependence",
+                &[],
+                |x| x(S::U),
             ),
-            spec("th2", "1/m", "X_uu/(m - X_udot)"),
-            spec("th3", "(m/s^2)/RPM^2", "2 X_prop/(m - X_udot) (seed 2.37a)"),
-        ]
-    }
-    fn signals(&self) -> Vec<Signal> {
-        vec![Signal::U, Signal::N1, Signal::N2]
-    }
-    fn rows(&self, p: &Piece, sim: Option<&[f64]>) -> (Vec<Vec<f64>>, Vec<f64>) {
-        let (n1, n2) = thrust_inputs(p, true);
-        continuous_rows(p, Signal::U, sim, |k, u| {
-            vec![u, sq(u), 0.5 * (sq(n1[k]) + sq(n2[k]))]
-        })
-    }
-    fn simulate(&self, th: &[f64], p: &Piece) -> Vec<f64> {
-        let (n1, n2) = thrust_inputs(p, false);
-        let u0 = p.f(Signal::U)[0];
-        integrate(p.len(), p.h, u0, |k, u| {
-            th[0] * u + th[1] * sq(u) + th[2] * 0.5 * (sq(n1[k]) + sq(n2[k]))
-        })
-    }
-}
-
-/// Pitch (METHOD.md §3.2, seed 2.37e): q̇ = θ1·q + θ2·|q|q + θ3·sin θ + θ4·u²δe + θ5, with
-/// θ̇ = q cos φ − r sin φ known; the Fit is on θ.
-pub struct Pitch;
-
-impl Pitch {
-    fn qdot(th: &[f64], q: f64, theta: f64, u: f64, de: f64) -> f64 {
-        th[0] * q + th[1] * sq(q) + th[2] * theta.sin() + th[3] * u * u * de + th[4]
-    }
-
-    /// Simulates (q, θ).
-    pub fn simulate_states(th: &[f64], p: &Piece) -> (Vec<f64>, Vec<f64>) {
-        let (u, de, phi, r) = (
-            p.r(Signal::U),
-            p.r(Signal::Elevator),
-            p.r(Signal::Phi),
-            p.r(Signal::R),
-        );
-        let n = p.len();
-        let (mut q, mut theta) = (p.f(Signal::Q)[0], p.f(Signal::Theta)[0]);
-        let (mut qs, mut ts) = (Vec::with_capacity(n), Vec::with_capacity(n));
-        let h = p.h;
-        for k in 0..n {
-            qs.push(q);
-            ts.push(theta);
-            let (c, s) = (phi[k].cos(), phi[k].sin());
-            let f = |q: f64, t: f64| (Self::qdot(th, q, t, u[k], de[k]), q * c - r[k] * s);
-            let (a1, b1) = f(q, theta);
-            let (a2, b2) = f(q + h * a1, theta + h * b1);
-            q += 0.5 * h * (a1 + a2);
-            theta += 0.5 * h * (b1 + b2);
-            if !(q.is_finite() && theta.is_finite()) || q.abs() > 1e3 {
-                q = f64::NAN;
-                theta = f64::NAN;
-            }
-        }
-        (qs, ts)
-    }
-}
-
-impl Structure for Pitch {
-    fn name(&self) -> &'static str {
-        "pitch"
-    }
-    fn family(&self) -> &'static str {
-        "nonlinear"
-    }
-    fn equation(&self) -> &'static str {
-        "q' = th1 q + th2 |q|q + th3 sin(theta) + th4 u^2 de + th5;  theta' = q cos(phi) - r sin(phi)"
-    }
-    fn output(&self) -> Signal {
-        Signal::Theta
-    }
-    fn params(&self) -> Vec<ParamSpec> {
-        vec![
-            spec("th1", "1/s", "M_q/(I_y - M_qdot)"),
-            spec("th2", "1/rad", "M_qq/(I_y - M_qdot)"),
-            spec(
+            term("th2", "|u|u", "1/m", "X_uu/(m - X_udot)", &[], |x| {
+                sq(x(S::U))
+            }),
+            term(
                 "th3",
+                "(|n1|n1 + |n2|n2)/2",
+                "(m/s^2)/RPM^2",
+                "2 X_prop/(m - X_udot) (seed 2.37a)",
+                &[S::N1, S::N2],
+                |x| 0.5 * (n1n1(x) + n2n2(x)),
+            ),
+        ],
+    }
+}
+
+/// Pitch (seed 2.37e): q̇ = θ1·q + θ2·|q|q + θ3·sin θ + θ4·u²δe + θ5, with the Munk moment
+/// (u·w) and the p·r coupling as candidates; θ̇ = q cos φ − r sin φ; the Fit is on θ.
+pub fn pitch() -> Nonlinear {
+    Nonlinear {
+        name: "pitch",
+        state: S::Q,
+        output: S::Theta,
+        terms: vec![
+            term("th1", "q", "1/s", "M_q/(I_y - M_qdot)", &[], |x| x(S::Q)),
+            term("th2", "|q|q", "1/rad", "M_qq/(I_y - M_qdot)", &[], |x| sq(x(S::Q))),
+            term(
+                "th3",
+                "sin(theta)",
                 "1/s^2",
                 "-W z_G/(I_y - M_qdot) (restoring; seed 2.37e)",
+                &[S::Theta],
+                |x| x(S::Theta).sin(),
             ),
-            spec(
+            term(
                 "th4",
+                "u^2 de",
                 "1/m^2",
                 "M_de/(I_y - M_qdot) (fin authority, seed 2.28)",
+                &[S::U, S::Elevator],
+                |x| x(S::U) * x(S::U) * x(S::Elevator),
             ),
-            spec("th5", "rad/s^2", "trim moment/(I_y - M_qdot)"),
-        ]
-    }
-    fn signals(&self) -> Vec<Signal> {
-        vec![
-            Signal::Q,
-            Signal::Theta,
-            Signal::U,
-            Signal::Elevator,
-            Signal::Phi,
-            Signal::R,
-        ]
-    }
-    fn rows(&self, p: &Piece, sim: Option<&[f64]>) -> (Vec<Vec<f64>>, Vec<f64>) {
-        let (u, de, theta) = (p.f(Signal::U), p.f(Signal::Elevator), p.f(Signal::Theta));
-        // With instruments, θ is the simulated one too (sim holds q; θ follows from it).
-        let sim_theta = sim.map(|q| {
-            let mut t = Vec::with_capacity(q.len());
-            let mut th = theta[0];
-            for (k, qk) in q.iter().enumerate() {
-                t.push(th);
-                let (c, s) = (p.r(Signal::Phi)[k].cos(), p.r(Signal::Phi)[k].sin());
-                th += p.h * (qk * c - p.r(Signal::R)[k] * s);
-            }
-            t
-        });
-        continuous_rows(p, Signal::Q, sim, |k, q| {
-            let t = sim_theta.as_ref().map(|v| v[k]).unwrap_or(theta[k]);
-            vec![q, sq(q), t.sin(), u[k] * u[k] * de[k], 1.0]
-        })
-    }
-    fn simulate(&self, th: &[f64], p: &Piece) -> Vec<f64> {
-        Self::simulate_states(th, p).1
-    }
-    fn instrument_state(&self, th: &[f64], p: &Piece) -> Vec<f64> {
-        Self::simulate_states(th, p).0
+            term("th5", "1", "rad/s^2", "trim moment/(I_y - M_qdot)", &[], |_| 1.0),
+            Term {
+                candidate: true,
+                ..term(
+                    "th_uw",
+                    "u w",
+                    "1/m^2",
+                    "(Z_wdot - X_udot + M_uw)/(I_y - M_qdot) (Munk moment and hull lift, seed 2.37e)",
+                    &[S::U, S::W],
+                    |x| x(S::U) * x(S::W),
+                )
+            },
+            Term {
+                candidate: true,
+                ..term(
+                    "th_pr",
+                    "p r",
+                    "1",
+                    "(I_z - I_x)/(I_y - M_qdot) (seed 2.37e)",
+                    &[S::P, S::R],
+                    |x| x(S::P) * x(S::R),
+                )
+            },
+        ],
     }
 }
 
-/// Yaw with differential drive (METHOD.md §3.2, seed 2.37f):
-/// ṙ = θ1·r + θ2·|r|r + θ3·u²δr + θ4·(|n1|n1 − |n2|n2).
-pub struct Yaw;
-
-impl Structure for Yaw {
-    fn name(&self) -> &'static str {
-        "yaw"
-    }
-    fn family(&self) -> &'static str {
-        "nonlinear"
-    }
-    fn equation(&self) -> &'static str {
-        "r' = th1 r + th2 |r|r + th3 u^2 dr + th4 (|n1|n1 - |n2|n2)"
-    }
-    fn output(&self) -> Signal {
-        Signal::R
-    }
-    fn params(&self) -> Vec<ParamSpec> {
-        vec![
-            spec("th1", "1/s", "N_r/(I_z - N_rdot)"),
-            spec("th2", "1/rad", "N_rr/(I_z - N_rdot)"),
-            spec(
+/// Yaw (seed 2.37f): ṙ = θ1·r + θ2·|r|r + θ3·u²δr + θ4·(|n1|n1 − |n2|n2), with the Munk moment
+/// (u·v) and the p·q coupling as candidates.
+pub fn yaw() -> Nonlinear {
+    Nonlinear {
+        name: "yaw",
+        state: S::R,
+        output: S::R,
+        terms: vec![
+            term("th1", "r", "1/s", "N_r/(I_z - N_rdot)", &[], |x| x(S::R)),
+            term("th2", "|r|r", "1/rad", "N_rr/(I_z - N_rdot)", &[], |x| sq(x(S::R))),
+            term(
                 "th3",
+                "u^2 dr",
                 "1/m^2",
                 "2 N_dr/(I_z - N_rdot) (rudder authority, seed 2.28)",
+                &[S::U, S::Rudder],
+                |x| x(S::U) * x(S::U) * x(S::Rudder),
             ),
-            spec(
-                "th4",
-                "(rad/s^2)/RPM^2",
-                "N_prop/(I_z - N_rdot) (differential thrust)",
-            ),
-        ]
-    }
-    fn signals(&self) -> Vec<Signal> {
-        vec![Signal::R, Signal::U, Signal::Rudder, Signal::N1, Signal::N2]
-    }
-    fn rows(&self, p: &Piece, sim: Option<&[f64]>) -> (Vec<Vec<f64>>, Vec<f64>) {
-        let (u, dr) = (p.f(Signal::U), p.f(Signal::Rudder));
-        let (n1, n2) = thrust_inputs(p, true);
-        continuous_rows(p, Signal::R, sim, |k, r| {
-            vec![r, sq(r), u[k] * u[k] * dr[k], sq(n1[k]) - sq(n2[k])]
-        })
-    }
-    fn simulate(&self, th: &[f64], p: &Piece) -> Vec<f64> {
-        let (u, dr) = (p.r(Signal::U), p.r(Signal::Rudder));
-        let (n1, n2) = thrust_inputs(p, false);
-        integrate(p.len(), p.h, p.f(Signal::R)[0], |k, r| {
-            th[0] * r
-                + th[1] * sq(r)
-                + th[2] * u[k] * u[k] * dr[k]
-                + th[3] * (sq(n1[k]) - sq(n2[k]))
-        })
+            Term {
+                excitation: Some(Excitation {
+                    what: "the propeller difference n1 - n2",
+                    unit: "RPM",
+                    min_std: 30.0,
+                    input: |x| x(S::N1) - x(S::N2),
+                }),
+                ..term(
+                    "th4",
+                    "|n1|n1 - |n2|n2",
+                    "(rad/s^2)/RPM^2",
+                    "N_prop/(I_z - N_rdot) (differential thrust)",
+                    &[S::N1, S::N2],
+                    |x| n1n1(x) - n2n2(x),
+                )
+            },
+            Term {
+                candidate: true,
+                ..term(
+                    "th_uv",
+                    "u v",
+                    "1/m^2",
+                    "(X_udot - Y_vdot + N_uv)/(I_z - N_rdot) (Munk moment and hull lift, seed 2.37f)",
+                    &[S::U, S::V],
+                    |x| x(S::U) * x(S::V),
+                )
+            },
+            Term {
+                candidate: true,
+                ..term(
+                    "th_pq",
+                    "p q",
+                    "1",
+                    "(I_x - I_y)/(I_z - N_rdot) (seed 2.37f)",
+                    &[S::P, S::Q],
+                    |x| x(S::P) * x(S::Q),
+                )
+            },
+        ],
     }
 }
 
 /// Heave (METHOD.md §3.2, optional): ẇ = θ1·w + θ2·|w|w + θ3·u·q + θ4·u²δe.
-pub struct Heave;
+pub fn heave() -> Nonlinear {
+    Nonlinear {
+        name: "heave",
+        state: S::W,
+        output: S::W,
+        terms: vec![
+            term("th1", "w", "1/s", "Z_w/(m - Z_wdot)", &[], |x| x(S::W)),
+            term("th2", "|w|w", "1/m", "Z_ww/(m - Z_wdot)", &[], |x| {
+                sq(x(S::W))
+            }),
+            term(
+                "th3",
+                "u q",
+                "1",
+                "(m - X_udot)/(m - Z_wdot) (seed 2.37c)",
+                &[S::U, S::Q],
+                |x| x(S::U) * x(S::Q),
+            ),
+            term(
+                "th4",
+                "u^2 de",
+                "1/m",
+                "Z_de/(m - Z_wdot)",
+                &[S::U, S::Elevator],
+                |x| x(S::U) * x(S::U) * x(S::Elevator),
+            ),
+        ],
+    }
+}
 
-impl Structure for Heave {
+fn term(
+    name: &'static str,
+    expr: &'static str,
+    unit: &'static str,
+    meaning: &'static str,
+    needs: &'static [Signal],
+    f: fn(&dyn Fn(Signal) -> f64) -> f64,
+) -> Term {
+    Term {
+        name,
+        expr,
+        unit,
+        meaning,
+        needs,
+        f,
+        candidate: false,
+        excitation: None,
+    }
+}
+
+impl Nonlinear {
+    /// The nonlinear model of this name with every term it can have (core and candidates).
+    pub fn named(name: &str) -> Option<Nonlinear> {
+        match name {
+            "surge" => Some(surge()),
+            "pitch" => Some(pitch()),
+            "yaw" => Some(yaw()),
+            "heave" => Some(heave()),
+            _ => None,
+        }
+    }
+
+    /// The model with the core terms only (what every log must support).
+    pub fn core(mut self) -> Nonlinear {
+        self.terms.retain(|t| !t.candidate);
+        self
+    }
+
+    /// The model restricted to the named terms, in its own order.
+    pub fn with_terms(mut self, names: &[&str]) -> Nonlinear {
+        self.terms.retain(|t| names.contains(&t.name));
+        self
+    }
+
+    pub fn term_names(&self) -> Vec<&'static str> {
+        self.terms.iter().map(|t| t.name).collect()
+    }
+
+    fn pitch_kinematics(&self) -> bool {
+        self.output == S::Theta
+    }
+
+    /// ẋ = Σ θ_i·f_i(x).
+    pub fn rate(&self, theta: &[f64], x: &dyn Fn(Signal) -> f64) -> f64 {
+        self.terms
+            .iter()
+            .zip(theta)
+            .map(|(t, th)| th * (t.f)(x))
+            .sum()
+    }
+
+    /// Simulates (state, θ) from the measured initial state, driven by the measured inputs
+    /// (Heun's method, inputs held over each step); a diverging simulation turns NaN.
+    pub fn simulate_states(&self, th: &[f64], p: &Piece) -> (Vec<f64>, Vec<f64>) {
+        let n = p.len();
+        let kin = self.pitch_kinematics();
+        let (phi, r) = (p.r(S::Phi), p.r(S::R));
+        let mut x = p.f(self.state)[0];
+        let mut theta = if kin { p.f(S::Theta)[0] } else { 0.0 };
+        let (mut xs, mut ts) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        let h = p.h;
+        for k in 0..n {
+            xs.push(x);
+            ts.push(theta);
+            let f = |x: f64, t: f64| {
+                let get = |s: Signal| {
+                    if s == self.state {
+                        x
+                    } else if kin && s == S::Theta {
+                        t
+                    } else {
+                        p.r(s).get(k).copied().unwrap_or(f64::NAN)
+                    }
+                };
+                let td = if kin {
+                    x * phi[k].cos() - r[k] * phi[k].sin()
+                } else {
+                    0.0
+                };
+                (self.rate(th, &get), td)
+            };
+            let (a1, b1) = f(x, theta);
+            let (a2, b2) = f(x + h * a1, theta + h * b1);
+            x += 0.5 * h * (a1 + a2);
+            theta += 0.5 * h * (b1 + b2);
+            if !(x.is_finite() && theta.is_finite()) || x.abs() > 1e3 {
+                x = f64::NAN;
+                theta = f64::NAN;
+            }
+        }
+        (xs, ts)
+    }
+}
+
+impl Structure for Nonlinear {
     fn name(&self) -> &'static str {
-        "heave"
+        self.name
     }
     fn family(&self) -> &'static str {
         "nonlinear"
     }
-    fn equation(&self) -> &'static str {
-        "w' = th1 w + th2 |w|w + th3 u q + th4 u^2 de"
+    fn equation(&self) -> String {
+        let var = self.state.name();
+        let rhs: Vec<String> = self
+            .terms
+            .iter()
+            .map(|t| format!("{} {}", t.name, t.expr))
+            .collect();
+        let mut eq = format!("{var}' = {}", rhs.join(" + "));
+        if self.pitch_kinematics() {
+            eq.push_str(";  theta' = q cos(phi) - r sin(phi)");
+        }
+        eq
     }
     fn output(&self) -> Signal {
-        Signal::W
+        self.output
     }
     fn params(&self) -> Vec<ParamSpec> {
-        vec![
-            spec("th1", "1/s", "Z_w/(m - Z_wdot)"),
-            spec("th2", "1/m", "Z_ww/(m - Z_wdot)"),
-            spec("th3", "1", "(m - X_udot)/(m - Z_wdot) (seed 2.37c)"),
-            spec("th4", "1/m", "Z_de/(m - Z_wdot)"),
-        ]
+        self.terms
+            .iter()
+            .map(|t| spec(t.name, t.unit, t.meaning))
+            .collect()
     }
     fn signals(&self) -> Vec<Signal> {
-        vec![Signal::W, Signal::U, Signal::Q, Signal::Elevator]
+        let mut v = vec![self.state, self.output];
+        if self.pitch_kinematics() {
+            v.extend([S::Phi, S::R]);
+        }
+        for t in &self.terms {
+            v.extend_from_slice(t.needs);
+        }
+        let mut seen = Vec::new();
+        v.retain(|s| {
+            let new = !seen.contains(s);
+            seen.push(*s);
+            new
+        });
+        v
     }
     fn rows(&self, p: &Piece, sim: Option<&[f64]>) -> (Vec<Vec<f64>>, Vec<f64>) {
-        let (u, q, de) = (p.f(Signal::U), p.f(Signal::Q), p.f(Signal::Elevator));
-        continuous_rows(p, Signal::W, sim, |k, w| {
-            vec![w, sq(w), u[k] * q[k], u[k] * u[k] * de[k]]
+        let kin = self.pitch_kinematics();
+        // With instruments, θ is the simulated one too (sim holds q; θ follows from it).
+        let sim_theta = sim.filter(|_| kin).map(|q| {
+            let theta = p.f(S::Theta);
+            let (phi, r) = (p.r(S::Phi), p.r(S::R));
+            let mut t = Vec::with_capacity(q.len());
+            let mut th = theta[0];
+            for (k, qk) in q.iter().enumerate() {
+                t.push(th);
+                th += p.h * (qk * phi[k].cos() - r[k] * phi[k].sin());
+            }
+            t
+        });
+        continuous_rows(p, self.state, sim, |k, x| {
+            let get = |s: Signal| {
+                if s == self.state {
+                    x
+                } else if let (true, Some(t)) = (s == S::Theta, sim_theta.as_ref()) {
+                    t[k]
+                } else {
+                    p.f(s).get(k).copied().unwrap_or(f64::NAN)
+                }
+            };
+            self.terms.iter().map(|t| (t.f)(&get)).collect()
         })
     }
     fn simulate(&self, th: &[f64], p: &Piece) -> Vec<f64> {
-        let (u, q, de) = (p.r(Signal::U), p.r(Signal::Q), p.r(Signal::Elevator));
-        integrate(p.len(), p.h, p.f(Signal::W)[0], |k, w| {
-            th[0] * w + th[1] * sq(w) + th[2] * u[k] * q[k] + th[3] * u[k] * u[k] * de[k]
-        })
+        let (x, t) = self.simulate_states(th, p);
+        if self.pitch_kinematics() {
+            t
+        } else {
+            x
+        }
+    }
+    fn instrument_state(&self, th: &[f64], p: &Piece) -> Vec<f64> {
+        self.simulate_states(th, p).0
     }
 }
 
@@ -397,11 +544,74 @@ pub struct Arx {
     /// dynamics are better resolved at a few Hz than at the log's 20 Hz, where the poles crowd
     /// towards z = 1 and equation-error noise biases them (Ljung 1999 §13.3).
     pub decimate: usize,
+    /// Dead time of the input, whole samples: y[k+1] depends on x[k − delay], x[k − 1 − delay], ….
+    pub delay: usize,
+    /// The simulation moves the output by at most this rate (units/s): a rate-limited actuator.
+    pub rate_limit: Option<f64>,
 }
 
 impl Arx {
     fn order(&self) -> usize {
-        self.na.max(self.nb)
+        self.na.max(self.nb + self.delay)
+    }
+    /// An actuator candidate (seed 2.32–2.33): first order (`first_order`, ARX(1,1)) or the second
+    /// order servo (`servo`, ARX(2,2)), with a dead time of `delay` samples and an optional rate limit.
+    pub fn actuator(
+        name: &'static str,
+        input: Signal,
+        output: Signal,
+        second_order: bool,
+        delay: usize,
+        rate_limit: Option<f64>,
+    ) -> Arx {
+        let (na, nb, continuous, equation) = if second_order {
+            (2, 2, "servo", "y[k+1] = -a1_z y[k] - a2_z y[k-1] + b1_z x[k-d] + b2_z x[k-1-d]  (y'' = (-y' + k (x(t - T_d) - y))/tau, seed 2.33)")
+        } else {
+            (
+                1,
+                1,
+                "first_order",
+                "y[k+1] = -a1_z y[k] + b1_z x[k-d]  (y' = (x(t - T_d) - y)/tau, seed 2.32)",
+            )
+        };
+        Arx {
+            name,
+            family: "actuator",
+            equation,
+            input,
+            output,
+            na,
+            nb,
+            offset: false,
+            continuous,
+            // Rows touching rate-limited samples are left out of the fit.
+            max_rate: rate_limit.map(|l| 0.7 * l),
+            decimate: 1,
+            delay,
+            rate_limit,
+        }
+    }
+    /// What distinguishes this candidate, e.g. `second order, dead time 1 sample, rate limit 30.0 deg/s`.
+    pub fn candidate_label(&self, h: f64) -> String {
+        let mut s = String::from(if self.na == 2 {
+            "second order"
+        } else {
+            "first order"
+        });
+        if self.delay > 0 {
+            s.push_str(&format!(
+                ", dead time {:.0} ms",
+                1e3 * self.delay as f64 * h
+            ));
+        }
+        if let Some(l) = self.rate_limit {
+            s.push_str(&format!(", rate limit {:.3} {}/s", l, self.output.unit()));
+        }
+        s
+    }
+    /// How many structural choices it makes beyond the first-order lag (for the parsimony rule).
+    pub fn complexity(&self) -> usize {
+        (self.na - 1) * 2 + usize::from(self.delay > 0) + usize::from(self.rate_limit.is_some())
     }
     /// Input and output series the model works on.
     fn series(&self, p: &Piece) -> (Vec<f64>, Vec<f64>) {
@@ -423,8 +633,8 @@ impl Structure for Arx {
     fn family(&self) -> &'static str {
         self.family
     }
-    fn equation(&self) -> &'static str {
-        self.equation
+    fn equation(&self) -> String {
+        self.equation.into()
     }
     fn output(&self) -> Signal {
         self.output
@@ -473,7 +683,7 @@ impl Structure for Arx {
                 row.push(-yreg[k - i]);
             }
             for j in 0..self.nb {
-                row.push(x[k - j]);
+                row.push(x[k - j - self.delay]);
             }
             if self.offset {
                 row.push(1.0);
@@ -511,10 +721,14 @@ impl Structure for Arx {
                 v -= th[i] * y[k - i];
             }
             for j in 0..self.nb {
-                v += th[self.na + j] * x[k - j];
+                v += th[self.na + j] * x[k - j - self.delay];
             }
             if self.offset {
                 v += th[self.na + self.nb];
+            }
+            if let Some(l) = self.rate_limit {
+                let step = l * self.period(p.h);
+                v = v.clamp(y[k] - step, y[k] + step);
             }
             y.push(if v.is_finite() { v } else { f64::NAN });
         }

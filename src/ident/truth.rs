@@ -51,6 +51,24 @@ impl Truth {
         )
     }
 
+    /// The fin servo's truth values under the names the fin actuator models report.
+    pub fn fin_truth(&self, rate_limited: bool) -> Vec<(&'static str, f64)> {
+        let (tau, k) = self.servo();
+        let mut v = vec![("tau", tau), ("k", k), ("dc_gain", 1.0), ("K", 1.0)];
+        let wn = (k / tau).sqrt();
+        if let Some(t63) = crate::ident::linear::t63_second_order(-1.0 / tau, wn * wn) {
+            v.push(("time_constant_s", t63));
+        }
+        v.push(("delay_s", 0.0));
+        if rate_limited {
+            v.push((
+                "rate_limit",
+                self.vehicle.params.servo.rate_limit_deg_s.to_radians(),
+            ));
+        }
+        v
+    }
+
     fn trim(&self, u0: f64) -> Option<(State, Command)> {
         let n0 = trim_rpm(&self.vehicle, u0)?;
         let mut x = State::zeros();

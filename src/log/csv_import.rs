@@ -104,6 +104,10 @@ pub struct CsvMap {
     #[serde(default)]
     pub maneuvers: Option<ManeuverColumn>,
     pub signals: BTreeMap<String, CsvSignal>,
+    /// The vehicle's actuator limits (max_rpm, min_rpm, fin_limit_deg, fin_rate_deg_s), written
+    /// into the log's `limits` metadata.
+    #[serde(default)]
+    pub limits: Option<crate::ident::models::LimitsTable>,
 }
 
 /// The units a signal may be given in.
@@ -756,6 +760,12 @@ pub fn import_csv(
             ),
             ("csv_map", meta(&[("map_toml", map_text.clone())])),
         ];
+        let mut records: Vec<(&str, BTreeMap<String, String>)> = records.into_iter().collect();
+        if let Some(l) = m.limits.as_ref().filter(|l| !l.is_empty()) {
+            let mut md = l.to_metadata();
+            md.insert("source".into(), format!("CSV map {}", map.display()));
+            records.push(("limits", md));
+        }
         for (name, metadata) in records {
             o.writer
                 .write_metadata(&Metadata {

@@ -55,6 +55,9 @@ pub struct TopicMap {
     pub time_source: TimeSource,
     /// Signal name (n1_cmd, u, theta, …) → where it is.
     pub signals: BTreeMap<String, SignalSource>,
+    /// The vehicle's actuator limits (max_rpm, min_rpm, fin_limit_deg, fin_rate_deg_s).
+    #[serde(default)]
+    pub limits: Option<crate::ident::models::LimitsTable>,
 }
 
 fn log_time() -> TimeSource {

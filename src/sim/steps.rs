@@ -21,6 +21,8 @@ pub enum Loop {
     Speed,
     Depth,
     Heading,
+    /// The depth cascade's inner loop on its own (θ_ref stepped).
+    Pitch,
 }
 
 impl Loop {
@@ -29,15 +31,17 @@ impl Loop {
             Loop::Speed => "speed",
             Loop::Depth => "depth",
             Loop::Heading => "heading",
+            Loop::Pitch => "pitch",
         }
     }
     pub fn unit(&self) -> &'static str {
         match self {
             Loop::Speed => "m/s",
             Loop::Depth => "m",
-            Loop::Heading => "rad",
+            Loop::Heading | Loop::Pitch => "rad",
         }
     }
+    /// The loops whose steps are evaluated (the pitch loop is checked as the depth loop's inner one).
     pub const ALL: [Loop; 3] = [Loop::Speed, Loop::Depth, Loop::Heading];
 }
 
@@ -163,15 +167,40 @@ impl Response {
     }
 }
 
+/// The actuator limits a step's command is judged against.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StepLimits {
+    pub fin_rad: f64,
+    pub min_rpm: f64,
+    pub max_rpm: f64,
+}
+
+impl Response {
+    /// The largest fraction of the actuator's room (between its trim before the step and the
+    /// limit in the direction it moved) that the step used; above 1 the command hit the limit.
+    pub fn room_used(&self, lo: f64, hi: f64) -> f64 {
+        let c0 = self.command0;
+        let up = self.command.iter().fold(c0, |m, c| m.max(*c)) - c0;
+        let down = c0 - self.command.iter().fold(c0, |m, c| m.min(*c));
+        let room_up = (hi - c0).max(1e-12);
+        let room_down = (c0 - lo).max(1e-12);
+        (up / room_up).max(down / room_down)
+    }
+    /// The command at the end of the step (its new trim).
+    pub fn final_command(&self) -> f64 {
+        self.command.last().copied().unwrap_or(self.command0)
+    }
+}
+
 /// Runs one reference step on `plant` with `gains`: the loops hold their references for
 /// `settle_s` first (integrators settle), then the step is applied and watched.
 pub fn run_step(
     plant: &mut dyn Plant,
     gains: &GainSet,
     test: &StepTest,
-    fin_limit: f64,
-    max_rpm: f64,
+    limits: &StepLimits,
 ) -> Response {
+    let (fin_limit, max_rpm) = (limits.fin_rad, limits.max_rpm);
     let rate = 20.0;
     let dt = 1.0 / rate;
     let settle_s = 40.0;
@@ -180,6 +209,7 @@ pub fn run_step(
     let mut heading = HeadingLoop::new(gains);
     let fb0 = plant.feedback();
     let (u_ref0, z_ref0, psi_ref0) = (test.start_speed(), fb0.z, fb0.psi);
+    let theta_ref0 = fb0.theta;
     let mut out = Response {
         t_s: vec![],
         y: vec![],
@@ -197,25 +227,32 @@ pub fn run_step(
     for k in 0..steps_settle + steps {
         let stepped = k >= steps_settle;
         let fb = plant.feedback();
-        let (mut u_ref, mut z_ref, mut psi_ref) = (u_ref0, z_ref0, psi_ref0);
+        let (mut u_ref, mut z_ref, mut psi_ref, mut theta_ref) =
+            (u_ref0, z_ref0, psi_ref0, theta_ref0);
         if stepped {
             match test.lp {
                 Loop::Speed => u_ref += test.amplitude,
                 Loop::Depth => z_ref += test.amplitude,
                 Loop::Heading => psi_ref += test.amplitude,
+                Loop::Pitch => theta_ref += test.amplitude,
             }
         }
         let rpm = speed.update(u_ref, &fb, dt);
+        let elevator_rad = match test.lp {
+            Loop::Pitch => depth.elevator(theta_ref, &fb, dt),
+            _ => depth.update(z_ref, &fb, dt),
+        };
         let cmd = Command {
             n1_rpm: rpm,
             n2_rpm: rpm,
             rudder_rad: heading.update(psi_ref, &fb, dt),
-            elevator_rad: depth.update(z_ref, &fb, dt),
+            elevator_rad,
         };
         let (y, c) = match test.lp {
             Loop::Speed => (fb.u, cmd.n1_rpm),
             Loop::Depth => (fb.z, cmd.elevator_rad),
             Loop::Heading => (fb.psi, cmd.rudder_rad),
+            Loop::Pitch => (fb.theta, cmd.elevator_rad),
         };
         if k + 1 == steps_settle {
             out.y0 = y;
@@ -233,6 +270,7 @@ pub fn run_step(
         Loop::Speed => u_ref0 + test.amplitude,
         Loop::Depth => z_ref0 + test.amplitude,
         Loop::Heading => psi_ref0 + test.amplitude,
+        Loop::Pitch => theta_ref0 + test.amplitude,
     };
     out
 }

@@ -169,6 +169,25 @@ pub fn pole_placement_pid_integrator(
     })
 }
 
+/// α_c of the heading PID: the α at which K_d = 0, (α + 2ζ)ωT = 1.
+pub fn heading_alpha_c(t: f64, omega: f64, zeta: f64) -> f64 {
+    1.0 / (omega * t) - 2.0 * zeta
+}
+
+/// Setpoint weight b of a PID loop that puts the zero of the reference path b·K_p·s + K_i on
+/// the real pole −αω: the reference step then follows the design's dominant pair alone
+/// (ζ = 1: no overshoot). K_p, K_i in the loop's own units.
+pub fn setpoint_weight_pid(kp: f64, ki: f64, alpha: f64, omega: f64) -> f64 {
+    ki / (alpha * omega * kp)
+}
+
+/// Setpoint weight b of a PI loop with a feedforward `ff` on the reference (0 without): the
+/// reference path (ff + b·K_p)s + K_i gets its zero at −ω, where over the double pole of a ζ = 1
+/// design it gives y = 1 − e^{−ωt}, without overshoot.
+pub fn setpoint_weight_pi(kp: f64, ki: f64, ff: f64, omega: f64) -> f64 {
+    (ki / omega - ff) / kp
+}
+
 /// Depth outer loop (METHOD.md §5.4, seed 2.5.3): with the pitch loop fast, ż ≈ −u0·θ_ref and
 /// θ_ref = −(K_z e_z + K_zi ∫e_z) gives s² + u0K_z s + u0K_zi = s² + 2ζ_zω_z s + ω_z²:
 /// K_z = 2ζ_zω_z/u0 [rad/m], K_zi = ω_z²/u0 [rad/(m s)].
@@ -322,6 +341,60 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("ω must exceed"), "{e}");
+    }
+
+    /// Step response of the closed loop Y/R = N(s)/D(s) by fine integration of its controllable
+    /// canonical form; returns the overshoot in % of the step.
+    fn overshoot(num: &[f64], den: &[f64]) -> f64 {
+        let (num, den) = (monic_num(num, den[0]), monic(den));
+        let n = den.len() - 1;
+        let mut x = vec![0.0; n];
+        let (dt, mut peak, mut last) = (1e-3, f64::NEG_INFINITY, 0.0);
+        for _ in 0..200_000 {
+            let xd_last = 1.0 - (0..n).map(|i| den[n - i] * x[i]).sum::<f64>();
+            let mut xd: Vec<f64> = x[1..].to_vec();
+            xd.push(xd_last);
+            for i in 0..n {
+                x[i] += dt * xd[i];
+            }
+            // y = Σ b_j x_{j+1}, b_j the coefficient of s^j.
+            let y: f64 = num.iter().rev().enumerate().map(|(j, b)| b * x[j]).sum();
+            peak = peak.max(y);
+            last = y;
+        }
+        100.0 * (peak / last - 1.0).max(0.0)
+    }
+
+    fn monic_num(p: &[f64], lead: f64) -> Vec<f64> {
+        p.iter().map(|c| c / lead).collect()
+    }
+
+    #[test]
+    fn setpoint_weights_remove_the_overshoot_of_the_zero() {
+        // Heading: G = K/(s(Ts + 1)), PID; Y/R = K(bK_p s + K_i)/(Ts³ + (1 + KK_d)s² + KK_p s + KK_i).
+        let (k, t, omega, zeta, alpha) = (0.75, 3.5, 0.25, 1.0, 1.0);
+        let g = pole_placement_pid_integrator(k, t, omega, zeta, alpha).unwrap();
+        let den = [t, 1.0 + k * g.kd, k * g.kp, k * g.ki];
+        let plain = overshoot(&[k * g.kp, k * g.ki], &den);
+        let b = setpoint_weight_pid(g.kp, g.ki, alpha, omega);
+        let weighted = overshoot(&[k * b * g.kp, k * g.ki], &den);
+        assert!(plain > 10.0, "plain PID overshoots {plain:.1} %");
+        assert!(weighted < 0.5, "weighted overshoots {weighted:.2} %");
+        // Speed: G = K/(Ts + 1), PI with feedforward ff = 1/K; Y/R = K((ff + bK_p)s + K_i)/(Ts² + (1 + KK_p)s + KK_i).
+        let (k, t, omega) = (0.0021, 4.0, 0.5);
+        let pi = pole_placement_pi_first_order(k, t, omega, 1.0)
+            .unwrap()
+            .parallel();
+        let ff = 1.0 / k;
+        let den = [t, 1.0 + k * pi.kp, k * pi.ki];
+        let plain = overshoot(&[k * (ff + pi.kp), k * pi.ki], &den);
+        let b = setpoint_weight_pi(pi.kp, pi.ki, ff, omega);
+        let weighted = overshoot(&[k * (ff + b * pi.kp), k * pi.ki], &den);
+        assert!(
+            plain > 5.0,
+            "plain PI with feedforward overshoots {plain:.1} %"
+        );
+        assert!(weighted < 0.5, "weighted overshoots {weighted:.2} %");
     }
 
     #[test]

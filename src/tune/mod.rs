@@ -2,6 +2,7 @@
 //! depth and heading loops, their margins, closed-loop checks on the identified models and (for
 //! simulator logs) on the truth, gates, and the gain set with its provenance.
 
+pub mod auto;
 pub mod design;
 pub mod margins;
 pub mod output;
@@ -13,11 +14,12 @@ use serde::{Deserialize, Serialize};
 
 use crate::control::{GainSet, PidGains};
 use crate::ident::models::{Models, MODELS_FORMAT_VERSION};
-use crate::sim::steps::{run_step, Loop, Response, StepMetrics, StepTest, TruthPlant};
+use crate::sim::steps::{run_step, Loop, Response, StepLimits, StepMetrics, StepTest, TruthPlant};
 use crate::vehicle::{Params, Vehicle};
+use auto::{OmegaChoice, Trial};
 use design::{ParallelPid, StandardPid};
-use margins::{lag, margins, pid, servo, Margins, C};
-use plants::Plants;
+use margins::{margins, pid, Margins, C};
+use plants::{ActuatorModel, Plants};
 use plants_sim::{LinearPlant, NonlinearPlant};
 use spec::Spec;
 
@@ -41,12 +43,16 @@ pub struct LoopDesign {
     pub plant: String,
     pub model: Option<plants::Provenance>,
     pub omega: f64,
+    /// How ω was chosen and what bound it.
+    pub omega_choice: Option<OmegaChoice>,
     pub zeta: f64,
     pub alpha: f64,
     pub standard: Option<StandardPid>,
     pub parallel: Option<ParallelPid>,
-    /// Pitch: the α at which T_d = 0.
+    /// The α at which the derivative gain is 0 (the PI case).
     pub alpha_c: Option<f64>,
+    /// The setpoint weight b of the reference path (two-degree-of-freedom form).
+    pub setpoint_weight: f64,
     pub margins: Option<Margins>,
     pub step: Option<StepTest>,
     /// The reference step on the identified nonlinear model with its actuators.
@@ -66,11 +72,13 @@ impl LoopDesign {
             plant: String::new(),
             model: None,
             omega: f64::NAN,
+            omega_choice: None,
             zeta: f64::NAN,
             alpha: f64::NAN,
             standard: None,
             parallel: None,
             alpha_c: None,
+            setpoint_weight: f64::NAN,
             margins: None,
             step: None,
             on_model: None,
@@ -104,6 +112,10 @@ pub struct TuneResult {
 }
 
 impl TuneResult {
+    /// The limits the steps' commands are judged against.
+    pub fn step_limits(&self) -> StepLimits {
+        step_limits(&self.plants)
+    }
     pub fn accepted(&self) -> Vec<&str> {
         self.loops
             .iter()
@@ -116,7 +128,7 @@ impl TuneResult {
     }
 }
 
-fn to_gains(p: &ParallelPid, min: f64, max: f64) -> PidGains {
+fn to_gains(p: &ParallelPid, min: f64, max: f64, b: f64) -> PidGains {
     PidGains {
         kp: p.kp,
         ki: p.ki,
@@ -124,7 +136,647 @@ fn to_gains(p: &ParallelPid, min: f64, max: f64) -> PidGains {
         tf_s: 0.0,
         output_min: min,
         output_max: max,
+        setpoint_weight: b,
     }
+}
+
+fn step_limits(p: &Plants) -> StepLimits {
+    StepLimits {
+        fin_rad: p.limits.fin_limit_rad,
+        min_rpm: p.limits.min_rpm,
+        max_rpm: p.limits.max_rpm,
+    }
+}
+
+/// What every loop's design reads: the spec, the plants, the gains designed so far.
+struct Ctx<'a> {
+    spec: &'a Spec,
+    plants: &'a Plants,
+}
+
+/// A loop designed at one ω: its gains (in a full gain set), margins and step.
+#[derive(Clone)]
+struct Candidate {
+    design: LoopDesign,
+    gains: GainSet,
+}
+
+/// How long a step of a loop designed at ω is watched: long enough for it to settle.
+fn horizon(omega: f64) -> f64 {
+    (10.0 / omega).clamp(30.0, 300.0)
+}
+
+/// The loop's plant, or why it has none; and the actuator it needs.
+fn need<'a, T>(
+    plant: &'a Result<T, String>,
+    act: &'a Result<ActuatorModel, String>,
+    name: &str,
+) -> Result<(&'a T, &'a ActuatorModel), String> {
+    let p = plant.as_ref().map_err(|e| e.clone())?;
+    let a = act.as_ref().map_err(|e| format!("{name}: {e}"))?;
+    Ok((p, a))
+}
+
+fn limits_ok(p: &Plants, name: &str, rpm: bool) -> Result<(), String> {
+    let l = &p.limits;
+    if rpm && !(l.max_rpm > l.min_rpm && l.max_rpm.is_finite()) {
+        return Err(format!("{name}: the propeller limits are unknown (no [limits] max_rpm and no propeller command in the log)"));
+    }
+    if !rpm && !(l.fin_limit_rad > 0.0 && l.fin_limit_rad.is_finite()) {
+        return Err(format!("{name}: the fin limit is unknown (no [limits] fin_limit_deg and no fin command in the log)"));
+    }
+    Ok(())
+}
+
+/// Speed PI (METHOD.md §5.2) at ω with the steady-state feedforward n0/u0 and the setpoint
+/// weight that puts the reference path's zero at −ω.
+fn design_speed(cx: &Ctx, base: &GainSet, omega: f64) -> Result<Candidate, String> {
+    let (p, prop) = need(&cx.plants.speed, &cx.plants.propeller, "speed")?;
+    limits_ok(cx.plants, "speed", true)?;
+    let zeta = cx.spec.speed.zeta;
+    let pi = design::pole_placement_pi_first_order(p.k, p.t_s, omega, zeta)
+        .map_err(|e| e.to_string())?;
+    let par = pi.parallel();
+    let ff = p.n0_rpm / p.u0;
+    let b = design::setpoint_weight_pi(par.kp, par.ki, ff, omega);
+    let mut gains = base.clone();
+    let l = &cx.plants.limits;
+    gains.speed = to_gains(&par, l.min_rpm, l.max_rpm, b);
+    gains.speed_feedforward_rpm_per_m_s = ff;
+    // The propeller lag counts once: inside the plant when it was fitted from the command.
+    let with_prop = !p.includes_propeller;
+    let m = margins(|s| {
+        let g = C::new(p.k, 0.0) / (s * p.t_s + 1.0);
+        let a = if with_prop {
+            prop.tf(s)
+        } else {
+            C::new(1.0, 0.0)
+        };
+        pid(s, par.kp, par.ki, 0.0, 0.0) * g * a
+    });
+    let amplitude = speed_step(cx, p.u0);
+    Ok(Candidate {
+        design: LoopDesign {
+            name: "speed".into(),
+            refused: None,
+            plant: format!(
+                "K/(1 + sT): K = {:.3e} (m/s)/RPM, T = {:.2} s at u0 = {:.2} m/s, from the propeller {}",
+                p.k,
+                p.t_s,
+                p.u0,
+                if p.includes_propeller { "command (lag inside)" } else { "speed" }
+            ),
+            model: Some(p.from.clone()),
+            omega,
+            omega_choice: None,
+            zeta,
+            alpha: f64::NAN,
+            standard: Some(pi),
+            parallel: Some(par),
+            alpha_c: None,
+            setpoint_weight: b,
+            margins: Some(m),
+            step: Some(StepTest {
+                lp: Loop::Speed,
+                amplitude,
+                u0: p.u0,
+                horizon_s: horizon(omega),
+            }),
+            on_model: None,
+            on_truth: None,
+            warnings: vec![],
+            reference: None,
+        },
+        gains,
+    })
+}
+
+/// The speed step: the spec's, or a quarter of the speed range the log's speed maneuvers covered.
+fn speed_step(cx: &Ctx, u0: f64) -> f64 {
+    cx.spec.steps.speed_m_s.value().unwrap_or_else(|| {
+        let range = cx.plants_speed_range().unwrap_or(0.5 * u0);
+        (0.25 * range).max(0.02)
+    })
+}
+
+impl Ctx<'_> {
+    fn plants_speed_range(&self) -> Option<f64> {
+        self.plants
+            .speed_range_m_s
+            .map(|r| r[1] - r[0])
+            .filter(|w| *w > 0.0)
+    }
+}
+
+/// Pitch PID (METHOD.md §5.1, seed 2.52) at ω; where T_d would be negative, α = α_c (the PI case).
+fn design_pitch(cx: &Ctx, base: &GainSet, omega: f64) -> Result<Candidate, String> {
+    let (p, fin) = need(&cx.plants.pitch, &cx.plants.elevator, "pitch")?;
+    limits_ok(cx.plants, "pitch", false)?;
+    let s = &cx.spec.pitch;
+    let alpha_c = p.a1 / (p.a2 * omega) - 2.0 * s.zeta;
+    let mut warnings = vec![];
+    let (alpha, (pidd, _)) = match design::pole_placement_pid_second_order(
+        p.k, p.a1, p.a2, omega, s.zeta, s.alpha,
+    ) {
+        Ok(r) => (s.alpha, r),
+        Err(e) if alpha_c > 0.0 && e.to_string().contains("T_d") => {
+            warnings.push(format!(
+                    "pitch: α = {:.2} would make T_d < 0 at ω = {omega:.3} rad/s: α = α_c = {alpha_c:.2} (T_d = 0, the PI case of seed 2.52)",
+                    s.alpha
+                ));
+            let r =
+                design::pole_placement_pid_second_order(p.k, p.a1, p.a2, omega, s.zeta, alpha_c)
+                    .map_err(|e| e.to_string())?;
+            (alpha_c, r)
+        }
+        Err(e) => return Err(e.to_string()),
+    };
+    let par = pidd.parallel();
+    let b = design::setpoint_weight_pid(par.kp, par.ki, alpha, omega);
+    let mut gains = base.clone();
+    let lim = cx.plants.limits.fin_limit_rad;
+    gains.pitch = to_gains(&par, -lim, lim, b);
+    let m = margins(|s| {
+        pid(s, par.kp, par.ki, par.kd, 0.0)
+            * (C::new(p.k, 0.0) / (s * s * p.a2 + s * p.a1 + 1.0))
+            * fin.tf(s)
+    });
+    Ok(Candidate {
+        design: LoopDesign {
+            name: "pitch".into(),
+            refused: None,
+            plant: format!(
+                "K/(1 + a1 s + a2 s²): K = {:.3} rad/rad, a1 = {:.2} s, a2 = {:.2} s² at u0 = {:.2} m/s",
+                p.k, p.a1, p.a2, p.u0
+            ),
+            model: Some(p.from.clone()),
+            omega,
+            omega_choice: None,
+            zeta: s.zeta,
+            alpha,
+            standard: Some(pidd),
+            parallel: Some(par),
+            alpha_c: Some(alpha_c),
+            setpoint_weight: b,
+            margins: Some(m),
+            step: Some(StepTest {
+                lp: Loop::Pitch,
+                amplitude: cx.spec.steps.pitch_deg.to_radians(),
+                u0: p.u0,
+                horizon_s: horizon(omega),
+            }),
+            on_model: None,
+            on_truth: None,
+            warnings,
+            reference: None,
+        },
+        gains,
+    })
+}
+
+/// Depth outer PI (METHOD.md §5.4) over the designed pitch loop at ω_z.
+fn design_depth(cx: &Ctx, base: &GainSet, omega: f64) -> Result<Candidate, String> {
+    let (p, fin) = need(&cx.plants.pitch, &cx.plants.elevator, "depth")?;
+    let s = &cx.spec.depth;
+    let par = design::depth_outer_pi(p.u0, omega, s.zeta).map_err(|e| e.to_string())?;
+    let b = design::setpoint_weight_pi(par.kp, par.ki, 0.0, omega);
+    let mut gains = base.clone();
+    let lim = s.theta_ref_limit_deg.to_radians();
+    gains.depth = to_gains(&par, -lim, lim, b);
+    let pg = base.pitch;
+    // Outer loop through the inner closed loop θ/θ_ref (derivative on measurement, the inner
+    // reference path weighted by its setpoint weight).
+    let m = margins(|s| {
+        let g = C::new(p.k, 0.0) / (s * s * p.a2 + s * p.a1 + 1.0) * fin.tf(s);
+        let inner = pid(s, pg.setpoint_weight * pg.kp, pg.ki, 0.0, 0.0) * g
+            / (pid(s, pg.kp, pg.ki, pg.kd, 0.0) * g + 1.0);
+        pid(s, par.kp, par.ki, 0.0, 0.0) * inner * (C::new(p.u0, 0.0) / s)
+    });
+    Ok(Candidate {
+        design: LoopDesign {
+            name: "depth".into(),
+            refused: None,
+            plant: format!("ż ≈ −u0·θ over the pitch loop, u0 = {:.2} m/s", p.u0),
+            model: Some(p.from.clone()),
+            omega,
+            omega_choice: None,
+            zeta: s.zeta,
+            alpha: f64::NAN,
+            standard: None,
+            parallel: Some(par),
+            alpha_c: None,
+            setpoint_weight: b,
+            margins: Some(m),
+            step: Some(StepTest {
+                lp: Loop::Depth,
+                amplitude: cx.spec.steps.depth_m,
+                u0: p.u0,
+                horizon_s: horizon(omega),
+            }),
+            on_model: None,
+            on_truth: None,
+            warnings: vec![],
+            reference: None,
+        },
+        gains,
+    })
+}
+
+/// Heading PID (METHOD.md §5.3) at ω; where K_d would be negative, α = α_c (K_d = 0).
+fn design_heading(cx: &Ctx, base: &GainSet, omega: f64) -> Result<Candidate, String> {
+    let (p, fin) = need(&cx.plants.heading, &cx.plants.rudder, "heading")?;
+    limits_ok(cx.plants, "heading", false)?;
+    let s = &cx.spec.heading;
+    let alpha_c = design::heading_alpha_c(p.t_s, omega, s.zeta);
+    let mut warnings = vec![];
+    let (alpha, par) = match design::pole_placement_pid_integrator(
+        p.k, p.t_s, omega, s.zeta, s.alpha,
+    ) {
+        Ok(r) => (s.alpha, r),
+        Err(_) if alpha_c > 0.0 => {
+            warnings.push(format!(
+                    "heading: α = {:.2} would make K_d < 0 at ω = {omega:.3} rad/s: α = α_c = {alpha_c:.2} (K_d = 0)",
+                    s.alpha
+                ));
+            let r = design::pole_placement_pid_integrator(p.k, p.t_s, omega, s.zeta, alpha_c)
+                .map_err(|e| e.to_string())?;
+            (alpha_c, r)
+        }
+        Err(e) => return Err(e.to_string()),
+    };
+    let b = design::setpoint_weight_pid(par.kp, par.ki, alpha, omega);
+    let mut gains = base.clone();
+    let lim = cx.plants.limits.fin_limit_rad;
+    gains.heading = to_gains(&par, -lim, lim, b);
+    let m = margins(|s| {
+        pid(s, par.kp, par.ki, par.kd, 0.0)
+            * (C::new(p.k, 0.0) / (s * (s * p.t_s + 1.0)))
+            * fin.tf(s)
+    });
+    Ok(Candidate {
+        design: LoopDesign {
+            name: "heading".into(),
+            refused: None,
+            plant: format!(
+                "K/(s(1 + sT)): K = {:.3} (rad/s)/rad, T = {:.2} s at u0 = {:.2} m/s",
+                p.k, p.t_s, p.u0
+            ),
+            model: Some(p.from.clone()),
+            omega,
+            omega_choice: None,
+            zeta: s.zeta,
+            alpha,
+            standard: None,
+            parallel: Some(par),
+            alpha_c: Some(alpha_c),
+            setpoint_weight: b,
+            margins: Some(m),
+            step: Some(StepTest {
+                lp: Loop::Heading,
+                amplitude: cx.spec.steps.heading_deg.to_radians(),
+                u0: p.u0,
+                horizon_s: horizon(omega),
+            }),
+            on_model: None,
+            on_truth: None,
+            warnings,
+            reference: None,
+        },
+        gains,
+    })
+}
+
+/// The rules a design at ω must keep that need no simulation: margins, and (for depth) the
+/// separation from the pitch loop.
+fn cheap_rules(cx: &Ctx, c: &Candidate, separation_max: Option<f64>) -> Vec<String> {
+    let a = &cx.spec.auto;
+    let mut broken = Vec::new();
+    if let Some(m) = &c.design.margins {
+        if !(m.gain_margin_db >= a.min_gain_margin_db) {
+            broken.push(format!(
+                "gain margin {:.1} dB < {:.1} dB",
+                m.gain_margin_db, a.min_gain_margin_db
+            ));
+        }
+        if !(m.phase_margin_deg >= a.min_phase_margin_deg) {
+            broken.push(format!(
+                "phase margin {:.0}° < {:.0}°",
+                m.phase_margin_deg, a.min_phase_margin_deg
+            ));
+        }
+    }
+    if let Some(max) = separation_max {
+        if c.design.omega > max * (1.0 + 1e-9) {
+            broken.push(format!(
+                "cascade separation: ω_z must stay below ω_θ/{} = {max:.4} rad/s",
+                cx.spec.depth.separation
+            ));
+        }
+    }
+    broken
+}
+
+/// The rules checked on the identified nonlinear model: the reference step settles and uses at
+/// most `peak_fraction` of the actuator's room.
+fn model_rules(cx: &Ctx, c: &Candidate) -> Vec<String> {
+    let Some(test) = c.design.step else {
+        return vec![];
+    };
+    let r = run_step(
+        &mut NonlinearPlant::trimmed(cx.plants, test.start_speed(), 20.0),
+        &c.gains,
+        &test,
+        &step_limits(cx.plants),
+    );
+    step_rules(cx, &r, &test)
+}
+
+fn step_rules(cx: &Ctx, r: &Response, test: &StepTest) -> Vec<String> {
+    let l = &cx.plants.limits;
+    let (lo, hi) = match test.lp {
+        Loop::Speed => (l.min_rpm, l.max_rpm),
+        _ => (-l.fin_limit_rad, l.fin_limit_rad),
+    };
+    let mut broken = Vec::new();
+    let end = r.final_command();
+    if !(end > lo && end < hi) {
+        broken.push(format!(
+            "the {} step needs {:.4} at its end, outside the actuator's limits [{lo:.4}, {hi:.4}]: a smaller step",
+            test.lp.as_str(),
+            end
+        ));
+        return broken;
+    }
+    let used = r.room_used(lo, hi);
+    let frac = cx.spec.auto.peak_fraction;
+    if !(used <= frac) {
+        broken.push(format!(
+            "actuator room: the {} step uses {:.0} % > {:.0} % of it on the identified model",
+            test.lp.as_str(),
+            100.0 * used,
+            100.0 * frac
+        ));
+    }
+    if r.metrics().settling_time_s.is_nan() {
+        broken.push(format!(
+            "the {} step does not settle within {:.0} s on the identified model",
+            test.lp.as_str(),
+            test.horizon_s
+        ));
+    }
+    broken
+}
+
+/// One loop's ω (auto or the spec's) and its design there. `design` designs at ω over the gains
+/// designed so far; `bandwidth` is the actuator's; `separation_max` bounds ω_z.
+fn choose(
+    cx: &Ctx,
+    name: &str,
+    fixed: Option<f64>,
+    base: &GainSet,
+    bandwidth: Option<f64>,
+    separation_max: Option<f64>,
+    design: impl Fn(&Ctx, &GainSet, f64) -> Result<Candidate, String>,
+) -> Result<Candidate, String> {
+    let ratio = cx.spec.auto.actuator_ratio;
+    let hi = bandwidth.map(|b| b / ratio).unwrap_or(10.0);
+    let hi = separation_max.map_or(hi, |s| hi.min(s));
+    let hi_rule =
+        if separation_max.is_some_and(|s| s <= bandwidth.map_or(f64::INFINITY, |b| b / ratio)) {
+            format!("cascade separation ω_θ/{}", cx.spec.depth.separation)
+        } else {
+            format!("actuator bandwidth / {ratio}")
+        };
+    let trial = |w: f64| {
+        let d = design(cx, base, w);
+        let broken = d
+            .as_ref()
+            .map(|c| cheap_rules(cx, c, separation_max))
+            .unwrap_or_default();
+        Trial { design: d, broken }
+    };
+    let search = || auto::fastest(hi, &hi_rule, trial, |c: &Candidate| model_rules(cx, c));
+    match fixed {
+        None => {
+            let (mut c, choice) = search().map_err(|e| format!("{name}: {e}"))?;
+            c.design.omega_choice = Some(choice);
+            Ok(c)
+        }
+        Some(w) => {
+            let feasible = search()
+                .ok()
+                .and_then(|(_, ch)| ch.feasible.map(|f| [f[0], ch.omega.max(f[0])]));
+            let range = feasible
+                .map(|f| {
+                    format!(
+                        "; the rules hold for ω in [{:.4}, {:.4}] rad/s (or use omega = \"auto\")",
+                        f[0], f[1]
+                    )
+                })
+                .unwrap_or_default();
+            let mut c = design(cx, base, w).map_err(|e| format!("{e}{range}"))?;
+            let mut broken = cheap_rules(cx, &c, separation_max);
+            broken.extend(model_rules(cx, &c));
+            if let Some(b) = bandwidth {
+                if w > b / ratio {
+                    broken.push(format!(
+                        "ω = {w:.4} is above the actuator's bandwidth/{ratio} = {:.4} rad/s",
+                        b / ratio
+                    ));
+                }
+            }
+            if !broken.is_empty() {
+                let why = format!(
+                    "{name}: at the spec's ω = {w:.4} rad/s: {}{range}",
+                    broken.join("; ")
+                );
+                if cx.spec.gates.refuse_failed_checks {
+                    return Err(why);
+                }
+                c.design.warnings.push(why);
+            }
+            c.design.omega_choice = Some(OmegaChoice {
+                how: "spec".into(),
+                omega: w,
+                bound_by: "the spec's omega".into(),
+                feasible,
+            });
+            Ok(c)
+        }
+    }
+}
+
+/// Designs every loop in turn (speed, pitch, depth over pitch, heading), each over the gains
+/// of those before it.
+fn design_loops(cx: &Ctx, base: &GainSet) -> (Vec<LoopDesign>, GainSet) {
+    let mut gains = base.clone();
+    let mut loops = Vec::new();
+    let bw = |a: &Result<ActuatorModel, String>| a.as_ref().ok().map(|a| a.bandwidth());
+    let take = |name: &str, r: Result<Candidate, String>, gains: &mut GainSet| match r {
+        Ok(c) => {
+            *gains = c.gains;
+            c.design
+        }
+        Err(e) => LoopDesign::refused(name, e),
+    };
+    let speed = choose(
+        cx,
+        "speed",
+        cx.spec.speed.omega.value(),
+        &gains,
+        bw(&cx.plants.propeller),
+        None,
+        design_speed,
+    );
+    loops.push(take("speed", speed, &mut gains));
+    let pitch = choose(
+        cx,
+        "pitch",
+        cx.spec.pitch.omega.value(),
+        &gains,
+        bw(&cx.plants.elevator),
+        None,
+        design_pitch,
+    );
+    let pitch = take("pitch", pitch, &mut gains);
+    let depth = if pitch.refused.is_none() {
+        let sep = pitch.omega / cx.spec.depth.separation;
+        let d = choose(
+            cx,
+            "depth",
+            cx.spec.depth.omega.value(),
+            &gains,
+            None,
+            Some(sep),
+            design_depth,
+        );
+        take("depth", d, &mut gains)
+    } else {
+        LoopDesign::refused(
+            "depth",
+            "depth: needs the pitch loop, which was refused".into(),
+        )
+    };
+    loops.push(pitch);
+    loops.push(depth);
+    let heading = choose(
+        cx,
+        "heading",
+        cx.spec.heading.omega.value(),
+        &gains,
+        bw(&cx.plants.rudder),
+        None,
+        design_heading,
+    );
+    loops.push(take("heading", heading, &mut gains));
+    (loops, gains)
+}
+
+/// Closed-loop checks of the accepted loops: the design's reference (linear models with the
+/// actuators), the identified nonlinear model with its actuators and limits, and the truth
+/// when the log carries it. A failed check on the identified model refuses the loop unless the
+/// spec says to warn.
+fn verify_loops(cx: &Ctx, loops: &mut [LoopDesign], gains: &GainSet, truth: Option<&Vehicle>) {
+    let lim = step_limits(cx.plants);
+    for l in loops.iter_mut().filter(|l| l.refused.is_none()) {
+        let Some(test) = l.step else { continue };
+        let depth0 = 20.0;
+        let reference = run_step(
+            &mut LinearPlant::new(cx.plants, test.start_speed(), depth0),
+            gains,
+            &test,
+            &lim,
+        );
+        l.on_model = Some(verify(
+            &mut NonlinearPlant::trimmed(cx.plants, test.start_speed(), depth0),
+            gains,
+            &test,
+            &reference,
+            &lim,
+        ));
+        if let Some(v) = truth {
+            l.on_truth = Some(verify(
+                &mut TruthPlant::trimmed(v.clone(), test.start_speed(), depth0),
+                gains,
+                &test,
+                &reference,
+                &lim,
+            ));
+        }
+        let mut broken = l
+            .on_model
+            .as_ref()
+            .and_then(|v| v.response.as_ref())
+            .map(|r| step_rules(cx, r, &test))
+            .unwrap_or_default();
+        if let Some(m) = l.on_model.as_ref().map(|v| v.metrics) {
+            if m.saturated_s > 0.0 {
+                broken.push(format!(
+                    "the reference step saturates the actuator for {:.1} s on the identified model",
+                    m.saturated_s
+                ));
+            }
+        }
+        if !broken.is_empty() {
+            let why = format!(
+                "{}: closed-loop check on the identified model: {}",
+                l.name,
+                broken.join("; ")
+            );
+            if cx.spec.gates.refuse_failed_checks {
+                l.refused = Some(why);
+            } else {
+                l.warnings.push(why);
+            }
+        }
+        l.reference = Some(reference);
+    }
+}
+
+/// Gains of the fin loops at other speeds (METHOD.md §5.6).
+fn schedule(cx: &Ctx, loops: &[LoopDesign]) -> Vec<ScheduleRow> {
+    let plants = cx.plants;
+    let design_u = |name: &str| match name {
+        "pitch" | "depth" => plants.pitch.as_ref().ok().map(|p| p.u0),
+        _ => plants.heading.as_ref().ok().map(|p| p.u0),
+    };
+    let scale = |p: Option<ParallelPid>, u0: Option<f64>, u: f64, power: i32| match (p, u0) {
+        (Some(p), Some(u0)) => {
+            let f = (u0 / u).powi(power);
+            Some(ParallelPid {
+                kp: p.kp * f,
+                ki: p.ki * f,
+                kd: p.kd * f,
+            })
+        }
+        _ => None,
+    };
+    let accepted = |n: &str| {
+        loops
+            .iter()
+            .find(|l| l.name == n)
+            .filter(|l| l.refused.is_none())
+            .and_then(|l| l.parallel)
+    };
+    let speeds: Vec<f64> = if cx.spec.schedule_speeds_m_s.is_empty() {
+        match plants.speed_range_m_s {
+            Some([lo, hi]) if hi > lo && lo > 0.05 => {
+                (0..6).map(|i| lo + (hi - lo) * i as f64 / 5.0).collect()
+            }
+            _ => vec![],
+        }
+    } else {
+        cx.spec.schedule_speeds_m_s.clone()
+    };
+    speeds
+        .iter()
+        .map(|&u| ScheduleRow {
+            speed_m_s: u,
+            pitch: scale(accepted("pitch"), design_u("pitch"), u, 2),
+            depth: scale(accepted("depth"), design_u("depth"), u, 1),
+            heading: scale(accepted("heading"), design_u("heading"), u, 2),
+        })
+        .collect()
 }
 
 /// Refuses the models file of another format version.
@@ -150,15 +802,9 @@ fn verify(
     gains: &GainSet,
     test: &StepTest,
     reference: &Response,
-    spec: &Spec,
+    limits: &StepLimits,
 ) -> Verification {
-    let r = run_step(
-        plant,
-        gains,
-        test,
-        spec.limits.fin_limit_deg.to_radians(),
-        spec.limits.max_rpm,
-    );
+    let r = run_step(plant, gains, test, limits);
     Verification {
         metrics: r.metrics(),
         normalised_ise: r.normalised_ise(reference),
@@ -170,309 +816,31 @@ fn verify(
 /// previous set, or the nominal one).
 pub fn tune(models: &Models, spec: &Spec, base: &GainSet) -> TuneResult {
     let plants = Plants::from_models(models, spec);
-    let act = &plants.actuators;
-    let fin = spec.limits.fin_limit_deg.to_radians();
-    let mut gains = base.clone();
+    let cx = Ctx {
+        spec,
+        plants: &plants,
+    };
+    let (mut loops, mut gains) = design_loops(&cx, base);
     gains.name = format!("lolo-id tune of {}", models.source);
-    let mut loops = Vec::new();
-
-    // Speed PI (METHOD.md §5.2) with the steady-state feedforward n0/u0.
-    let speed = match &plants.speed {
-        Err(e) => LoopDesign::refused("speed", e.clone()),
-        Ok(p) => match design::pole_placement_pi_first_order(
-            p.k,
-            p.t_s,
-            spec.speed.omega,
-            spec.speed.zeta,
-        ) {
-            Err(e) => LoopDesign::refused("speed", e.to_string()),
-            Ok(pi) => {
-                let par = pi.parallel();
-                gains.speed = to_gains(&par, -spec.limits.max_rpm, spec.limits.max_rpm);
-                gains.speed_feedforward_rpm_per_m_s = p.n0_rpm / p.u0;
-                let m = margins(|s| {
-                    pid(s, par.kp, par.ki, 0.0, 0.0)
-                        * (C::new(p.k, 0.0) / (s * p.t_s + 1.0))
-                        * lag(s, act.propeller_tau_s)
-                });
-                LoopDesign {
-                    name: "speed".into(),
-                    refused: None,
-                    plant: format!(
-                        "K/(1 + sT): K = {:.3e} (m/s)/RPM, T = {:.2} s at u0 = {:.2} m/s",
-                        p.k, p.t_s, p.u0
-                    ),
-                    model: Some(p.from.clone()),
-                    omega: spec.speed.omega,
-                    zeta: spec.speed.zeta,
-                    alpha: f64::NAN,
-                    standard: Some(pi),
-                    parallel: Some(par),
-                    alpha_c: None,
-                    margins: Some(m),
-                    step: Some(StepTest {
-                        lp: Loop::Speed,
-                        amplitude: spec.steps.speed_m_s,
-                        u0: p.u0,
-                        horizon_s: 60.0,
-                    }),
-                    on_model: None,
-                    on_truth: None,
-                    warnings: vec![],
-                    reference: None,
-                }
-            }
-        },
-    };
-    loops.push(speed);
-
-    // Pitch PID (METHOD.md §5.1, seed 2.52) and the depth cascade over it (§5.4).
-    let pitch = match &plants.pitch {
-        Err(e) => LoopDesign::refused("pitch", e.clone()),
-        Ok(p) => match design::pole_placement_pid_second_order(
-            p.k,
-            p.a1,
-            p.a2,
-            spec.pitch.omega,
-            spec.pitch.zeta,
-            spec.pitch.alpha,
-        ) {
-            Err(e) => LoopDesign::refused("pitch", e.to_string()),
-            Ok((pidd, alpha_c)) => {
-                let par = pidd.parallel();
-                gains.pitch = to_gains(&par, -fin, fin);
-                let m = margins(|s| {
-                    pid(s, par.kp, par.ki, par.kd, 0.0)
-                        * (C::new(p.k, 0.0) / (s * s * p.a2 + s * p.a1 + 1.0))
-                        * servo(s, act.fin_tau_s, act.fin_k)
-                });
-                LoopDesign {
-                    name: "pitch".into(),
-                    refused: None,
-                    plant: format!(
-                        "K/(1 + a1 s + a2 s²): K = {:.3} rad/rad, a1 = {:.2} s, a2 = {:.2} s² at u0 = {:.2} m/s",
-                        p.k, p.a1, p.a2, p.u0
-                    ),
-                    model: Some(p.from.clone()),
-                    omega: spec.pitch.omega,
-                    zeta: spec.pitch.zeta,
-                    alpha: spec.pitch.alpha,
-                    standard: Some(pidd),
-                    parallel: Some(par),
-                    alpha_c: Some(alpha_c),
-                    margins: Some(m),
-                    step: None,
-                    on_model: None,
-                    on_truth: None,
-                    warnings: vec![],
-                    reference: None,
-                }
-            }
-        },
-    };
-    let pitch_ok = pitch.refused.is_none();
-    let pitch_par = pitch.parallel;
-    loops.push(pitch);
-
-    let depth = match (&plants.pitch, pitch_ok, pitch_par) {
-        (Ok(p), true, Some(ppar)) => {
-            let mut warnings = vec![];
-            let mut omega_z = spec.depth.omega;
-            let max_z = spec.pitch.omega / spec.depth.separation;
-            if omega_z > max_z {
-                warnings.push(format!(
-                    "depth: ω_z = {omega_z:.3} rad/s is above ω_θ/{} = {max_z:.3} rad/s: lowered to keep the bandwidths apart",
-                    spec.depth.separation
-                ));
-                omega_z = max_z;
-            }
-            match design::depth_outer_pi(p.u0, omega_z, spec.depth.zeta) {
-                Err(e) => LoopDesign::refused("depth", e.to_string()),
-                Ok(par) => {
-                    let lim = spec.depth.theta_ref_limit_deg.to_radians();
-                    gains.depth = to_gains(&par, -lim, lim);
-                    // Outer loop through the inner closed loop θ/θ_ref (derivative on measurement).
-                    let m = margins(|s| {
-                        let g = C::new(p.k, 0.0) / (s * s * p.a2 + s * p.a1 + 1.0)
-                            * servo(s, act.fin_tau_s, act.fin_k);
-                        let inner = pid(s, ppar.kp, ppar.ki, 0.0, 0.0) * g
-                            / (pid(s, ppar.kp, ppar.ki, ppar.kd, 0.0) * g + 1.0);
-                        pid(s, par.kp, par.ki, 0.0, 0.0) * inner * (C::new(p.u0, 0.0) / s)
-                    });
-                    LoopDesign {
-                        name: "depth".into(),
-                        refused: None,
-                        plant: format!("ż ≈ −u0·θ over the pitch loop, u0 = {:.2} m/s", p.u0),
-                        model: Some(p.from.clone()),
-                        omega: omega_z,
-                        zeta: spec.depth.zeta,
-                        alpha: f64::NAN,
-                        standard: None,
-                        parallel: Some(par),
-                        alpha_c: None,
-                        margins: Some(m),
-                        step: Some(StepTest {
-                            lp: Loop::Depth,
-                            amplitude: spec.steps.depth_m,
-                            u0: p.u0,
-                            horizon_s: 150.0,
-                        }),
-                        on_model: None,
-                        on_truth: None,
-                        warnings,
-                        reference: None,
-                    }
-                }
-            }
-        }
-        _ => LoopDesign::refused(
-            "depth",
-            "depth: needs the pitch loop, which was refused".into(),
-        ),
-    };
-    loops.push(depth);
-
-    // Heading PID (METHOD.md §5.3).
-    let heading = match &plants.heading {
-        Err(e) => LoopDesign::refused("heading", e.clone()),
-        Ok(p) => match design::pole_placement_pid_integrator(
-            p.k,
-            p.t_s,
-            spec.heading.omega,
-            spec.heading.zeta,
-            spec.heading.alpha,
-        ) {
-            Err(e) => LoopDesign::refused("heading", e.to_string()),
-            Ok(par) => {
-                gains.heading = to_gains(&par, -fin, fin);
-                let m = margins(|s| {
-                    pid(s, par.kp, par.ki, par.kd, 0.0)
-                        * (C::new(p.k, 0.0) / (s * (s * p.t_s + 1.0)))
-                        * servo(s, act.fin_tau_s, act.fin_k)
-                });
-                LoopDesign {
-                    name: "heading".into(),
-                    refused: None,
-                    plant: format!(
-                        "K/(s(1 + sT)): K = {:.3} (rad/s)/rad, T = {:.2} s at u0 = {:.2} m/s",
-                        p.k, p.t_s, p.u0
-                    ),
-                    model: Some(p.from.clone()),
-                    omega: spec.heading.omega,
-                    zeta: spec.heading.zeta,
-                    alpha: spec.heading.alpha,
-                    standard: None,
-                    parallel: Some(par),
-                    alpha_c: None,
-                    margins: Some(m),
-                    step: Some(StepTest {
-                        lp: Loop::Heading,
-                        amplitude: spec.steps.heading_deg.to_radians(),
-                        u0: p.u0,
-                        horizon_s: 90.0,
-                    }),
-                    on_model: None,
-                    on_truth: None,
-                    warnings: vec![],
-                    reference: None,
-                }
-            }
-        },
-    };
-    loops.push(heading);
-
-    // Closed-loop checks: the design's reference (linear models, ideal actuators), the
-    // identified nonlinear model with its actuators, and the truth when the log carries it.
     let truth = models
         .truth_parameters
         .as_deref()
         .and_then(|t| Params::from_toml(t, "the log's scenario").ok())
         .map(Vehicle::new);
-    let fin_lim = spec.limits.fin_limit_deg.to_radians();
-    for l in loops.iter_mut().filter(|l| l.refused.is_none()) {
-        let Some(test) = l.step else { continue };
-        let depth0 = 20.0;
-        let reference = run_step(
-            &mut LinearPlant::new(&plants, test.start_speed(), depth0),
-            &gains,
-            &test,
-            fin_lim,
-            spec.limits.max_rpm,
-        );
-        l.on_model = Some(verify(
-            &mut NonlinearPlant::trimmed(&plants, test.start_speed(), depth0),
-            &gains,
-            &test,
-            &reference,
-            spec,
-        ));
-        if let Some(v) = &truth {
-            l.on_truth = Some(verify(
-                &mut TruthPlant::trimmed(v.clone(), test.start_speed(), depth0),
-                &gains,
-                &test,
-                &reference,
-                spec,
-            ));
-        }
-        if let Some(m) = l.on_model.as_ref().map(|v| v.metrics) {
-            if m.saturated_s > 0.0 {
-                l.warnings.push(format!(
-                    "{}: the reference step saturates the actuator for {:.1} s on the identified model; lower ω in the spec",
-                    l.name, m.saturated_s
-                ));
+    verify_loops(&cx, &mut loops, &gains, truth.as_ref());
+    // Refused loops keep the base gains.
+    for l in loops.iter().filter(|l| l.refused.is_some()) {
+        match l.name.as_str() {
+            "speed" => {
+                gains.speed = base.speed;
+                gains.speed_feedforward_rpm_per_m_s = base.speed_feedforward_rpm_per_m_s;
             }
-            if m.settling_time_s.is_nan() {
-                l.warnings.push(format!(
-                    "{}: the reference step does not settle within {:.0} s on the identified model",
-                    l.name, test.horizon_s
-                ));
-            }
+            "pitch" => gains.pitch = base.pitch,
+            "depth" => gains.depth = base.depth,
+            _ => gains.heading = base.heading,
         }
-        if let Some(m) = &l.margins {
-            if m.phase_margin_deg < 30.0 || m.gain_margin_db < 6.0 {
-                l.warnings.push(format!(
-                    "{}: thin margins (phase {:.0}°, gain {:.1} dB)",
-                    l.name, m.phase_margin_deg, m.gain_margin_db
-                ));
-            }
-        }
-        l.reference = Some(reference);
     }
-
-    // Schedule over speed.
-    let design_u = |name: &str| match name {
-        "pitch" | "depth" => plants.pitch.as_ref().ok().map(|p| p.u0),
-        _ => plants.heading.as_ref().ok().map(|p| p.u0),
-    };
-    let scale = |p: Option<ParallelPid>, u0: Option<f64>, u: f64, power: i32| match (p, u0) {
-        (Some(p), Some(u0)) => {
-            let f = (u0 / u).powi(power);
-            Some(ParallelPid {
-                kp: p.kp * f,
-                ki: p.ki * f,
-                kd: p.kd * f,
-            })
-        }
-        _ => None,
-    };
-    let accepted = |n: &str| {
-        loops
-            .iter()
-            .find(|l| l.name == n)
-            .filter(|l| l.refused.is_none())
-            .and_then(|l| l.parallel)
-    };
-    let schedule = spec
-        .schedule_speeds_m_s
-        .iter()
-        .map(|&u| ScheduleRow {
-            speed_m_s: u,
-            pitch: scale(accepted("pitch"), design_u("pitch"), u, 2),
-            depth: scale(accepted("depth"), design_u("depth"), u, 1),
-            heading: scale(accepted("heading"), design_u("heading"), u, 2),
-        })
-        .collect();
+    let schedule = schedule(&cx, &loops);
     TuneResult {
         loops,
         gains,

@@ -44,6 +44,7 @@ pub fn ros2_params(g: &GainSet, loops: &[&str], title: &str) -> String {
             ("derivative_filter_s", p.tf_s),
             ("output_min", p.output_min),
             ("output_max", p.output_max),
+            ("setpoint_weight", p.setpoint_weight),
         ] {
             let _ = writeln!(out, "    {k}: {v:?}");
         }
@@ -61,7 +62,8 @@ pub fn ros2_params(g: &GainSet, loops: &[&str], title: &str) -> String {
 /// gains.toml: a header a person reads, then the gain set as `record --gains` reads it.
 pub fn gains_toml(t: &TuneResult, g: &GainSet, title: &str) -> String {
     let mut out = format!(
-        "# {title}\n# Forms: u = kp·e + ki·∫e − kd·ẏ (derivative on the measurement), outputs limited.\n\
+        "# {title}\n# Forms: u = kp·(b·r − y) + ki·∫e − kd·ẏ (derivative on the measurement; b = setpoint_weight,\n\
+         # 1 when absent), outputs limited.\n\
          # Units: speed m/s → RPM; pitch rad → δe rad (+δe pitches the nose down: pitch gains < 0);\n\
          # depth m → θ_ref rad as θ_ref = −(kp·e_z + ki·∫e_z); heading rad → δr rad.\n"
     );
@@ -176,6 +178,7 @@ pub fn stage(previous: &GainSet, new: &GainSet, f: f64, name: &str) -> GainSet {
         tf_s: a.tf_s + f * (b.tf_s - a.tf_s),
         output_min: b.output_min,
         output_max: b.output_max,
+        setpoint_weight: a.setpoint_weight + f * (b.setpoint_weight - a.setpoint_weight),
     };
     GainSet {
         name: name.into(),

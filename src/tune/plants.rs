@@ -3,8 +3,9 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::margins::C;
 use super::spec::Spec;
-use crate::ident::models::{Estimator, EstimatorResult, ModelEstimate, Models};
+use crate::ident::models::{Estimator, EstimatorResult, ModelEstimate, Models, Named};
 
 /// Which estimate a loop model came from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -14,7 +15,7 @@ pub struct Provenance {
     pub heldout_fit: Option<f64>,
 }
 
-/// Speed: K/(1 + sT) from both propellers' command (RPM) to u (m/s), at u0.
+/// Speed: K/(1 + sT) from both propellers (RPM) to u (m/s), at u0.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SpeedPlant {
     pub k: f64,
@@ -22,6 +23,9 @@ pub struct SpeedPlant {
     pub u0: f64,
     /// Steady propeller speed at u0, RPM (for the feedforward).
     pub n0_rpm: f64,
+    /// Whether K/(1 + sT) is from the propeller *command* (an ARX model: the propeller lag is
+    /// inside it) or from the propeller speed (the linearised surge model: it is not).
+    pub includes_propeller: bool,
     pub from: Provenance,
 }
 
@@ -44,24 +48,72 @@ pub struct HeadingPlant {
     pub from: Provenance,
 }
 
-/// Actuator dynamics (seed 2.32–2.33) and limits.
+/// An actuator's identified (or given) dynamics (seed 2.32–2.33): a first-order lag or the
+/// second-order servo, a dead time, a rate limit.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Actuators {
-    pub propeller_tau_s: f64,
-    pub fin_tau_s: f64,
-    pub fin_k: f64,
-    pub fin_rate_limit_rad_s: Option<f64>,
-    pub fin_limit_rad: f64,
-    pub max_rpm: f64,
+pub struct ActuatorModel {
+    /// 1: x' = (x_ref(t − T_d) − x)/τ; 2: x'' = (−x' + k(x_ref(t − T_d) − x))/τ.
+    pub order: u8,
+    pub tau_s: f64,
+    /// Servo k of seed 2.33 (order 2), 1/s.
+    #[serde(with = "crate::ident::models::nan_as_null")]
+    pub k: f64,
+    /// Time to 63 % of a unit step after the dead time, s.
+    pub time_constant_s: f64,
+    pub delay_s: f64,
+    pub rate_limit: Option<f64>,
+    /// Where it comes from.
+    pub source: String,
 }
 
-/// The identified nonlinear models (chosen estimates' θ), for closed-loop simulation.
+impl ActuatorModel {
+    /// Its transfer function at s, the dead time included.
+    pub fn tf(&self, s: C) -> C {
+        let core = if self.order == 2 {
+            C::new(self.k, 0.0) / (s * s * self.tau_s + s + self.k)
+        } else {
+            C::new(1.0, 0.0) / (s * self.tau_s + 1.0)
+        };
+        core * (-s * self.delay_s).exp()
+    }
+    /// Its bandwidth 1/(T63 + T_d), rad/s.
+    pub fn bandwidth(&self) -> f64 {
+        1.0 / (self.time_constant_s + self.delay_s)
+    }
+    fn describe(&self) -> String {
+        format!(
+            "{} order, T63 {:.3} s, dead time {:.3} s{}",
+            if self.order == 2 { "second" } else { "first" },
+            self.time_constant_s,
+            self.delay_s,
+            self.rate_limit
+                .map(|r| format!(", rate limit {r:.3}/s"))
+                .unwrap_or_default()
+        )
+    }
+}
+
+/// The vehicle's limits the designs respect, each with where it came from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VehicleLimits {
+    pub max_rpm: f64,
+    pub min_rpm: f64,
+    pub fin_limit_rad: f64,
+    pub fin_rate_rad_s: Option<f64>,
+    /// `max_rpm = 1000 RPM (the spec)`, … one line per limit.
+    pub sources: Vec<String>,
+    /// Limits that were not declared anywhere and were read off the log instead.
+    pub guessed: Vec<String>,
+}
+
+/// The identified nonlinear models (chosen estimates' parameters by name), for closed-loop
+/// simulation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Nonlinear {
-    pub surge: Option<Vec<f64>>,
-    pub pitch: Option<Vec<f64>>,
-    pub yaw: Option<Vec<f64>>,
-    pub heave: Option<Vec<f64>>,
+    pub surge: Option<Named>,
+    pub pitch: Option<Named>,
+    pub yaw: Option<Named>,
+    pub heave: Option<Named>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -69,7 +121,12 @@ pub struct Plants {
     pub speed: Result<SpeedPlant, String>,
     pub pitch: Result<PitchPlant, String>,
     pub heading: Result<HeadingPlant, String>,
-    pub actuators: Actuators,
+    pub propeller: Result<ActuatorModel, String>,
+    pub elevator: Result<ActuatorModel, String>,
+    pub rudder: Result<ActuatorModel, String>,
+    pub limits: VehicleLimits,
+    /// The speed range the log's speed maneuvers covered, m/s.
+    pub speed_range_m_s: Option<[f64; 2]>,
     pub nonlinear: Nonlinear,
 }
 
@@ -82,23 +139,18 @@ fn remedy(loop_name: &str) -> &'static str {
     }
 }
 
-fn theta(r: &EstimatorResult) -> Vec<f64> {
-    r.params.iter().map(|p| p.value).collect()
-}
-
-/// The better of the loop's linear estimates: the linearised nonlinear model when that model
-/// simulates the loop's output at least as well on held-out data as the ARX model does.
+/// The better of the loop's linear estimates: the linearised nonlinear model when it simulates
+/// the loop's output at least as well on held-out data as the ARX model does (within a point).
+/// Each is judged by its own held-out Fit on the loop's data.
 fn pick<'a>(
     lin: &'a ModelEstimate,
-    nl: Option<&'a ModelEstimate>,
+    nl: Option<&ModelEstimate>,
 ) -> Option<(&'a EstimatorResult, Provenance)> {
     let arx = lin.chosen_result();
     let arx_fit = arx.and_then(|r| r.fit.heldout_mean);
     let linearised = lin.result(Estimator::Linearised);
-    let nl_fit = nl
-        .and_then(|m| m.chosen_result())
-        .and_then(|r| r.fit.heldout_mean);
-    match (linearised, nl_fit, arx, arx_fit) {
+    let lin_fit = linearised.and_then(|r| r.fit.heldout_mean);
+    match (linearised, lin_fit, arx, arx_fit) {
         (Some(l), Some(nf), _, af) if af.is_none_or(|af| nf >= af - 1.0) => Some((
             l,
             Provenance {
@@ -122,45 +174,54 @@ fn pick<'a>(
     }
 }
 
-/// Gate: held-out Fit and the relative standard errors of the key parameters.
+/// Gate: the held-out Fit and the relative standard errors of the key parameters, both of the
+/// model the loop is designed on. No held-out Fit, or an unknown σ, refuses too.
 fn gate(
     loop_name: &str,
-    lin: &ModelEstimate,
     r: &EstimatorResult,
     from: &Provenance,
     keys: &[&str],
     spec: &Spec,
 ) -> Result<(), String> {
-    if let Some(f) = from.heldout_fit {
-        if f < spec.gates.min_heldout_fit {
+    let what = format!("the model ({} {})", from.model, from.estimator);
+    match from.heldout_fit {
+        None => {
             return Err(format!(
-                "{loop_name}: the model ({} {}) scores a held-out Fit of {f:.1} % < {:.0} %; {}",
-                from.model,
-                from.estimator,
+                "{loop_name}: {what} has no held-out Fit (too little data to hold any out, or its simulation diverged), so it cannot be judged; {}",
+                remedy(loop_name)
+            ))
+        }
+        Some(f) if !(f >= spec.gates.min_heldout_fit) => {
+            return Err(format!(
+                "{loop_name}: {what} scores a held-out Fit of {f:.1} % < {:.0} %; {}",
                 spec.gates.min_heldout_fit,
+                remedy(loop_name)
+            ))
+        }
+        _ => {}
+    }
+    for k in keys {
+        let Some(p) = r.param(k) else {
+            return Err(format!("{loop_name}: {what} has no parameter {k}"));
+        };
+        let rel = p.std_err / p.value.abs();
+        if !rel.is_finite() {
+            return Err(format!(
+                "{loop_name}: parameter {k} = {:.4} of {what} has no usable standard error (σ = {}); {}",
+                p.value,
+                p.std_err,
                 remedy(loop_name)
             ));
         }
-    }
-    // σ of the linearised values are not propagated: judge them by the ARX estimate's σ.
-    let sigma_source = if r.estimator == Estimator::Linearised {
-        lin.chosen_result().unwrap_or(r)
-    } else {
-        r
-    };
-    for k in keys {
-        if let Some(p) = sigma_source.param(k) {
-            let rel = p.std_err / p.value.abs();
-            if rel.is_finite() && rel > spec.gates.max_relative_std {
-                return Err(format!(
-                    "{loop_name}: parameter {k} = {:.4} ± {:.4} is too uncertain ({:.0} % > {:.0} %); {}",
-                    p.value,
-                    p.std_err,
-                    100.0 * rel,
-                    100.0 * spec.gates.max_relative_std,
-                    remedy(loop_name)
-                ));
-            }
+        if rel > spec.gates.max_relative_std {
+            return Err(format!(
+                "{loop_name}: parameter {k} = {:.4} ± {:.4} is too uncertain ({:.0} % > {:.0} %); {}",
+                p.value,
+                p.std_err,
+                100.0 * rel,
+                100.0 * spec.gates.max_relative_std,
+                remedy(loop_name)
+            ));
         }
     }
     Ok(())
@@ -181,7 +242,7 @@ fn speed_plant(m: &Models, spec: &Spec) -> Result<SpeedPlant, String> {
     let surge = m.get("surge");
     let (r, from) = pick(lin, surge)
         .ok_or_else(|| format!("speed: no usable linear model; {}", remedy("speed")))?;
-    gate("speed", lin, r, &from, &["K", "tau"], spec)?;
+    gate("speed", r, &from, &["K", "tau"], spec)?;
     let (k, t) = (
         r.value("K").unwrap_or(f64::NAN),
         r.value("tau").unwrap_or(f64::NAN),
@@ -198,7 +259,7 @@ fn speed_plant(m: &Models, spec: &Spec) -> Result<SpeedPlant, String> {
         .or_else(|| {
             surge
                 .and_then(|s| s.chosen_result())
-                .and_then(|s| crate::ident::linear::speed_from_surge(&theta(s), u0))
+                .and_then(|s| crate::ident::linear::speed_from_surge(&s.named(), u0))
                 .map(|v| v.2)
         })
         .unwrap_or(u0 / k);
@@ -207,6 +268,7 @@ fn speed_plant(m: &Models, spec: &Spec) -> Result<SpeedPlant, String> {
         t_s: t,
         u0,
         n0_rpm: n0,
+        includes_propeller: r.estimator != Estimator::Linearised,
         from,
     })
 }
@@ -215,7 +277,7 @@ fn pitch_plant(m: &Models, spec: &Spec) -> Result<PitchPlant, String> {
     let lin = model(m, "pitch_linear").map_err(|e| format!("{e}; {}", remedy("pitch")))?;
     let (r, from) = pick(lin, m.get("pitch"))
         .ok_or_else(|| format!("pitch: no usable linear model; {}", remedy("pitch")))?;
-    gate("pitch", lin, r, &from, &["K", "a1", "a2"], spec)?;
+    gate("pitch", r, &from, &["K", "a1", "a2"], spec)?;
     let (k, a1, a2) = (
         r.value("K").unwrap_or(f64::NAN),
         r.value("a1").unwrap_or(f64::NAN),
@@ -240,7 +302,7 @@ fn heading_plant(m: &Models, spec: &Spec) -> Result<HeadingPlant, String> {
     let lin = model(m, "heading_linear").map_err(|e| format!("{e}; {}", remedy("heading")))?;
     let (r, from) = pick(lin, m.get("yaw"))
         .ok_or_else(|| format!("heading: no usable linear model; {}", remedy("heading")))?;
-    gate("heading", lin, r, &from, &["K", "tau"], spec)?;
+    gate("heading", r, &from, &["K", "tau"], spec)?;
     let (k, t) = (
         r.value("K").unwrap_or(f64::NAN),
         r.value("tau").unwrap_or(f64::NAN),
@@ -259,47 +321,215 @@ fn heading_plant(m: &Models, spec: &Spec) -> Result<HeadingPlant, String> {
     })
 }
 
+/// An actuator's model: the identified one (the structure chosen from the data), else the
+/// constants the spec gives, else none (its loops refuse).
+fn actuator(
+    m: &Models,
+    names: &[&str],
+    given: (Option<f64>, Option<f64>),
+    what: &str,
+    remedy: &str,
+) -> Result<ActuatorModel, String> {
+    let mut why = Vec::new();
+    let mut found = Vec::new();
+    for name in names {
+        let me = match model(m, name) {
+            Ok(me) => me,
+            Err(e) => {
+                why.push(e);
+                continue;
+            }
+        };
+        let Some(r) = me.chosen_result() else {
+            why.push(format!("{name}: no estimate"));
+            continue;
+        };
+        let t63 = r
+            .value("time_constant_s")
+            .filter(|t| t.is_finite() && *t > 0.0);
+        let Some(t63) = t63 else {
+            why.push(format!(
+                "{name}: no time constant could be read off its model"
+            ));
+            continue;
+        };
+        let order = if r.value("k").is_some() { 2 } else { 1 };
+        found.push(ActuatorModel {
+            order,
+            tau_s: r.value("tau").unwrap_or(t63),
+            k: r.value("k").unwrap_or(f64::NAN),
+            time_constant_s: t63,
+            delay_s: r.value("delay_s").unwrap_or(0.0),
+            rate_limit: r.value("rate_limit"),
+            source: format!(
+                "identified ({name}, {} {}, held-out Fit {})",
+                me.chosen.map(|e| e.as_str()).unwrap_or(""),
+                if order == 2 {
+                    "second order"
+                } else {
+                    "first order"
+                },
+                r.fit
+                    .heldout_mean
+                    .map(|f| format!("{f:.1} %"))
+                    .unwrap_or_else(|| "—".into())
+            ),
+        });
+    }
+    // Two propellers: the slower one (the conservative choice for margins).
+    if let Some(a) = found
+        .into_iter()
+        .max_by(|a, b| (a.time_constant_s + a.delay_s).total_cmp(&(b.time_constant_s + b.delay_s)))
+    {
+        return Ok(a);
+    }
+    if let (Some(t), d) = given {
+        return Ok(ActuatorModel {
+            order: 1,
+            tau_s: t,
+            k: f64::NAN,
+            time_constant_s: t,
+            delay_s: d.unwrap_or(0.0),
+            rate_limit: None,
+            source: "given in the spec's [actuators] (not identified)".into(),
+        });
+    }
+    Err(format!(
+        "the {what} could not be identified ({}); {remedy}, or give its time constant in the spec's [actuators]",
+        why.join("; ")
+    ))
+}
+
+/// The vehicle's limits: the spec's, else the declared ones (topic map or log metadata), else
+/// the largest commands the log holds, said so.
+fn limits(m: &Models, spec: &Spec, fin_rate_identified: Option<f64>) -> VehicleLimits {
+    let declared = m.declared_limits.as_ref();
+    let mut sources = Vec::new();
+    let mut guessed = Vec::new();
+    let mut pick = |name: &str,
+                    unit: &str,
+                    from_spec: Option<f64>,
+                    from_decl: Option<f64>,
+                    from_log: Option<(f64, &str)>|
+     -> Option<f64> {
+        let (v, src) = if let Some(v) = from_spec {
+            (v, "the spec".to_string())
+        } else if let Some(v) = from_decl {
+            (v, declared.map(|d| d.source.clone()).unwrap_or_default())
+        } else if let Some((v, how)) = from_log {
+            guessed.push(format!(
+                "{name} = {v:.4} {unit}: {how} (no limit declared: give it in [limits])"
+            ));
+            (v, how.to_string())
+        } else {
+            return None;
+        };
+        sources.push(format!("{name} = {v:.4} {unit} ({src})"));
+        Some(v)
+    };
+    let d = declared.map(|d| d.limits.clone()).unwrap_or_default();
+    let obs = &m.observed;
+    let max_rpm = pick(
+        "max_rpm",
+        "RPM",
+        spec.limits.max_rpm,
+        d.max_rpm,
+        obs.rpm_command_range.map(|r| {
+            (
+                r[1].abs().max(r[0].abs()),
+                "the largest propeller command in the log",
+            )
+        }),
+    )
+    .unwrap_or(f64::NAN);
+    let min_rpm = pick(
+        "min_rpm",
+        "RPM",
+        spec.limits.min_rpm,
+        d.min_rpm,
+        obs.rpm_command_range.map(|r| {
+            (
+                r[0].min(0.0),
+                "the lowest propeller command in the log, or 0",
+            )
+        }),
+    )
+    .unwrap_or(0.0);
+    let fin_limit_deg = pick(
+        "fin_limit_deg",
+        "deg",
+        spec.limits.fin_limit_deg,
+        d.fin_limit_deg,
+        obs.fin_command_max_deg
+            .map(|v| (v, "the largest fin command in the log")),
+    )
+    .unwrap_or(f64::NAN);
+    let fin_rate = pick(
+        "fin_rate_deg_s",
+        "deg/s",
+        spec.limits.fin_rate_deg_s,
+        d.fin_rate_deg_s,
+        None,
+    )
+    .map(|v| v.to_radians())
+    .or(fin_rate_identified);
+    if spec.limits.fin_rate_deg_s.is_none() && d.fin_rate_deg_s.is_none() {
+        if let Some(r) = fin_rate_identified {
+            sources.push(format!(
+                "fin_rate_deg_s = {:.1} deg/s (identified from the fin feedback)",
+                r.to_degrees()
+            ));
+        }
+    }
+    VehicleLimits {
+        max_rpm,
+        min_rpm,
+        fin_limit_rad: fin_limit_deg.to_radians(),
+        fin_rate_rad_s: fin_rate,
+        sources,
+        guessed,
+    }
+}
+
 impl Plants {
     pub fn from_models(m: &Models, spec: &Spec) -> Plants {
-        let chosen = |name: &str| m.get(name).and_then(|me| me.chosen_result());
-        let value = |name: &str, p: &str| chosen(name).and_then(|r| r.value(p));
-        let prop_tau = [value("propeller1", "tau"), value("propeller2", "tau")];
-        let prop_tau: Vec<f64> = prop_tau
+        let a = &spec.actuators;
+        let propeller = actuator(
+            m,
+            &["propeller1", "propeller2"],
+            (a.propeller_time_constant_s, a.propeller_delay_s),
+            "propeller",
+            "record the speed maneuver with the propeller speed feedback logged",
+        );
+        let fin = |name: &str| {
+            actuator(
+                m,
+                &[name],
+                (a.fin_time_constant_s, a.fin_delay_s),
+                name,
+                "record the fin maneuver with the fin angle feedback logged",
+            )
+        };
+        let (elevator, rudder) = (fin("elevator"), fin("rudder"));
+        let rate = [&elevator, &rudder]
             .iter()
-            .flatten()
-            .copied()
-            .filter(|t| *t > 0.0)
-            .collect();
-        let fin = |p: &str| {
-            let v: Vec<f64> = [value("elevator", p), value("rudder", p)]
-                .iter()
-                .flatten()
-                .copied()
-                .collect();
-            (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
-        };
-        let actuators = Actuators {
-            propeller_tau_s: if prop_tau.is_empty() {
-                0.5
-            } else {
-                prop_tau.iter().sum::<f64>() / prop_tau.len() as f64
-            },
-            fin_tau_s: fin("tau").filter(|t| *t > 0.0).unwrap_or(0.0625),
-            fin_k: fin("k").filter(|k| *k > 0.0).unwrap_or(6.25),
-            fin_rate_limit_rad_s: fin("rate_limit"),
-            fin_limit_rad: spec.limits.fin_limit_deg.to_radians(),
-            max_rpm: spec.limits.max_rpm,
-        };
+            .filter_map(|r| r.as_ref().ok().and_then(|a| a.rate_limit))
+            .fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.min(v))));
         let nl = |name: &str| {
-            chosen(name)
-                .filter(|_| m.get(name).is_some_and(|me| me.error.is_none()))
-                .map(theta)
+            m.get(name)
+                .filter(|me| me.error.is_none())
+                .and_then(|me| me.chosen_result())
+                .map(|r| r.named())
         };
         Plants {
             speed: speed_plant(m, spec),
             pitch: pitch_plant(m, spec),
             heading: heading_plant(m, spec),
-            actuators,
+            propeller,
+            elevator,
+            rudder,
+            limits: limits(m, spec, rate),
+            speed_range_m_s: m.observed.speed_range_m_s,
             nonlinear: Nonlinear {
                 surge: nl("surge"),
                 pitch: nl("pitch"),

@@ -1,41 +1,109 @@
 //! The identified models and the design models as plants for closed-loop simulation
 //! (METHOD.md §7 step 4: the reference steps on the identified model before gains are emitted).
 
-use super::plants::{Actuators, Plants};
+use std::collections::VecDeque;
+
+use super::plants::{ActuatorModel, Plants, VehicleLimits};
 use crate::control::Feedback;
+use crate::ident::dataset::Signal;
+use crate::ident::models::Named;
+use crate::ident::structures::Nonlinear;
 use crate::sim::steps::Plant;
 use crate::vehicle::Command;
 
-fn sq(x: f64) -> f64 {
-    x.abs() * x
+/// An actuator in closed loop: its identified dynamics with the dead time (a delay line at the
+/// command rate), and, when `limits` is given, its position and rate limits.
+#[derive(Debug, Clone)]
+pub struct Actuator {
+    model: ActuatorModel,
+    limits: Option<(f64, f64)>,
+    rate: f64,
+    x: f64,
+    v: f64,
+    queue: VecDeque<f64>,
 }
 
-/// One semi-implicit Euler step of the seed 2.33 servo, δ̈ = (−δ̇ + k(δ_ref − δ))/τ; `limited`
-/// applies the position and rate limits (the identified model), without them the ideal servo
-/// of the design's reference.
-fn servo(a: &Actuators, s: &mut [f64; 2], reference: f64, h: f64, limited: bool) {
-    let (lim, rate) = if limited {
-        (
-            a.fin_limit_rad,
-            a.fin_rate_limit_rad_s.unwrap_or(f64::INFINITY),
-        )
-    } else {
-        (f64::INFINITY, f64::INFINITY)
-    };
-    s[1] += h * (-s[1] + a.fin_k * (reference.clamp(-lim, lim) - s[0])) / a.fin_tau_s;
-    s[1] = s[1].clamp(-rate, rate);
-    s[0] = (s[0] + h * s[1]).clamp(-lim, lim);
+impl Actuator {
+    pub fn new(
+        model: &ActuatorModel,
+        x0: f64,
+        limits: Option<(f64, f64)>,
+        rate: Option<f64>,
+    ) -> Actuator {
+        Actuator {
+            model: model.clone(),
+            rate: if limits.is_some() {
+                rate.or(model.rate_limit).unwrap_or(f64::INFINITY)
+            } else {
+                f64::INFINITY
+            },
+            limits,
+            x: x0,
+            v: 0.0,
+            queue: VecDeque::new(),
+        }
+    }
+
+    /// Takes the command held over the next `dt` s; returns the (delayed) command to follow.
+    fn delayed(&mut self, cmd: f64, dt: f64) -> f64 {
+        let n = (self.model.delay_s / dt).round() as usize;
+        self.queue.push_back(cmd);
+        if self.queue.len() > n {
+            self.queue.pop_front().unwrap_or(cmd)
+        } else {
+            // Before the line fills, the actuator holds its initial reference.
+            self.x
+        }
+    }
+
+    /// One semi-implicit Euler step of `h` towards `reference`.
+    fn step(&mut self, reference: f64, h: f64) {
+        let (lo, hi) = self.limits.unwrap_or((f64::NEG_INFINITY, f64::INFINITY));
+        let r = reference.clamp(lo, hi);
+        let m = &self.model;
+        if m.order == 2 {
+            self.v += h * (-self.v + m.k * (r - self.x)) / m.tau_s;
+        } else {
+            self.v = (r - self.x) / m.tau_s.max(h);
+        }
+        self.v = self.v.clamp(-self.rate, self.rate);
+        self.x = (self.x + h * self.v).clamp(lo, hi);
+    }
 }
 
-/// The identified nonlinear models (surge, pitch, heave, yaw) with the identified actuator
-/// dynamics and limits; kinematics ż = −u sin θ + w cos θ, ψ̇ = r. A missing model holds its
-/// states still.
+/// Advances the actuators and a model's equations over `dt` at 200 Hz.
+fn substeps(dt: f64) -> (usize, f64) {
+    let steps = (dt / 0.005).round().max(1.0) as usize;
+    (steps, dt / steps as f64)
+}
+
+/// A nonlinear model with the terms the data chose, driven by the plant's own state.
+struct Model {
+    structure: Nonlinear,
+    theta: Vec<f64>,
+}
+
+impl Model {
+    fn new(name: &str, params: &Option<Named>) -> Option<Model> {
+        let params = params.as_ref()?;
+        let names: Vec<&str> = params.keys().map(|k| k.as_str()).collect();
+        let structure = Nonlinear::named(name)?.with_terms(&names);
+        let theta = structure.terms.iter().map(|t| params[t.name]).collect();
+        Some(Model { structure, theta })
+    }
+}
+
+/// The identified nonlinear models (surge, pitch, heave, yaw, with the terms the data chose)
+/// with the identified actuator dynamics and limits; kinematics ż = −u sin θ + w cos θ, ψ̇ = r.
+/// A missing model holds its states still.
 pub struct NonlinearPlant {
-    surge: Option<Vec<f64>>,
-    pitch: Option<Vec<f64>>,
-    heave: Option<Vec<f64>>,
-    yaw: Option<Vec<f64>>,
-    act: Actuators,
+    surge: Option<Model>,
+    pitch: Option<Model>,
+    heave: Option<Model>,
+    yaw: Option<Model>,
+    prop: Option<[Actuator; 2]>,
+    elevator: Option<Actuator>,
+    rudder: Option<Actuator>,
     // States.
     u: f64,
     w: f64,
@@ -44,9 +112,17 @@ pub struct NonlinearPlant {
     r: f64,
     psi: f64,
     z: f64,
-    n: [f64; 2],
-    de: [f64; 2],
-    dr: [f64; 2],
+}
+
+fn fin(a: &Result<ActuatorModel, String>, l: &VehicleLimits, limited: bool) -> Option<Actuator> {
+    a.as_ref().ok().map(|m| {
+        Actuator::new(
+            m,
+            0.0,
+            limited.then_some((-l.fin_limit_rad, l.fin_limit_rad)),
+            l.fin_rate_rad_s,
+        )
+    })
 }
 
 impl NonlinearPlant {
@@ -62,14 +138,23 @@ impl NonlinearPlant {
             .nonlinear
             .pitch
             .as_ref()
-            .map(|th| (-th[4] / th[2]).clamp(-0.5, 0.5).asin())
+            .map(|th| {
+                let g = |n: &str| th.get(n).copied().unwrap_or(0.0);
+                (-g("th5") / g("th3")).clamp(-0.5, 0.5).asin()
+            })
             .unwrap_or(0.0);
+        let l = &p.limits;
         NonlinearPlant {
-            surge: p.nonlinear.surge.clone(),
-            pitch: p.nonlinear.pitch.clone(),
-            heave: p.nonlinear.heave.clone(),
-            yaw: p.nonlinear.yaw.clone(),
-            act: p.actuators.clone(),
+            surge: Model::new("surge", &p.nonlinear.surge),
+            pitch: Model::new("pitch", &p.nonlinear.pitch),
+            heave: Model::new("heave", &p.nonlinear.heave),
+            yaw: Model::new("yaw", &p.nonlinear.yaw),
+            prop: p.propeller.as_ref().ok().map(|m| {
+                let a = Actuator::new(m, n0, Some((l.min_rpm, l.max_rpm)), None);
+                [a.clone(), a]
+            }),
+            elevator: fin(&p.elevator, l, true),
+            rudder: fin(&p.rudder, l, true),
             u: u0,
             w: 0.0,
             q: 0.0,
@@ -77,9 +162,25 @@ impl NonlinearPlant {
             r: 0.0,
             psi: 0.0,
             z: depth_m,
-            n: [n0, n0],
-            de: [0.0; 2],
-            dr: [0.0; 2],
+        }
+    }
+
+    fn signal(&self, s: Signal) -> f64 {
+        let act = |a: &Option<Actuator>| a.as_ref().map(|a| a.x).unwrap_or(0.0);
+        let prop = |i: usize| self.prop.as_ref().map(|p| p[i].x).unwrap_or(0.0);
+        match s {
+            Signal::U => self.u,
+            Signal::W => self.w,
+            Signal::Q => self.q,
+            Signal::R => self.r,
+            Signal::Theta => self.theta,
+            Signal::Psi => self.psi,
+            Signal::Z => self.z,
+            Signal::N1 => prop(0),
+            Signal::N2 => prop(1),
+            Signal::Elevator => act(&self.elevator),
+            Signal::Rudder => act(&self.rudder),
+            _ => 0.0,
         }
     }
 }
@@ -97,42 +198,44 @@ impl Plant for NonlinearPlant {
     }
 
     fn advance(&mut self, cmd: &Command, dt: f64) {
-        // Semi-implicit Euler at 200 Hz: the fastest dynamics (fin servo, τ ≈ 0.06 s) need it.
-        let steps = (dt / 0.005).round().max(1.0) as usize;
-        let h = dt / steps as f64;
-        let a = self.act.clone();
+        // Semi-implicit Euler at 200 Hz: the fastest dynamics (fin servos) need it.
+        let (steps, h) = substeps(dt);
+        let n_ref = self
+            .prop
+            .as_mut()
+            .map(|p| [p[0].delayed(cmd.n1_rpm, dt), p[1].delayed(cmd.n2_rpm, dt)]);
+        let de_ref = self
+            .elevator
+            .as_mut()
+            .map(|a| a.delayed(cmd.elevator_rad, dt));
+        let dr_ref = self.rudder.as_mut().map(|a| a.delayed(cmd.rudder_rad, dt));
         for _ in 0..steps {
-            for (n, c) in self.n.iter_mut().zip([cmd.n1_rpm, cmd.n2_rpm]) {
-                *n += h * (c.clamp(-a.max_rpm, a.max_rpm) - *n) / a.propeller_tau_s;
+            if let (Some(p), Some(r)) = (self.prop.as_mut(), n_ref) {
+                p[0].step(r[0], h);
+                p[1].step(r[1], h);
             }
-            servo(&a, &mut self.de, cmd.elevator_rad, h, true);
-            servo(&a, &mut self.dr, cmd.rudder_rad, h, true);
-            let (u, de, dr) = (self.u, self.de[0], self.dr[0]);
-            if let Some(th) = &self.surge {
-                self.u +=
-                    h * (th[0] * u + th[1] * sq(u) + th[2] * 0.5 * (sq(self.n[0]) + sq(self.n[1])));
+            if let (Some(a), Some(r)) = (self.elevator.as_mut(), de_ref) {
+                a.step(r, h);
             }
-            if let Some(th) = &self.pitch {
-                let q = self.q;
-                self.q += h
-                    * (th[0] * q
-                        + th[1] * sq(q)
-                        + th[2] * self.theta.sin()
-                        + th[3] * u * u * de
-                        + th[4]);
+            if let (Some(a), Some(r)) = (self.rudder.as_mut(), dr_ref) {
+                a.step(r, h);
             }
-            if let Some(th) = &self.heave {
-                let w = self.w;
-                self.w += h * (th[0] * w + th[1] * sq(w) + th[2] * u * self.q + th[3] * u * u * de);
-            }
-            if let Some(th) = &self.yaw {
-                let r = self.r;
-                self.r += h
-                    * (th[0] * r
-                        + th[1] * sq(r)
-                        + th[2] * u * u * dr
-                        + th[3] * (sq(self.n[0]) - sq(self.n[1])));
-            }
+            let get = |s: Signal| self.signal(s);
+            let rate = |m: &Option<Model>| {
+                m.as_ref()
+                    .map(|m| m.structure.rate(&m.theta, &get))
+                    .unwrap_or(0.0)
+            };
+            let (du, dq, dw, dr) = (
+                rate(&self.surge),
+                rate(&self.pitch),
+                rate(&self.heave),
+                rate(&self.yaw),
+            );
+            self.u += h * du;
+            self.q += h * dq;
+            self.w += h * dw;
+            self.r += h * dr;
             self.theta += h * self.q;
             self.psi += h * self.r;
             self.z += h * (-self.u * self.theta.sin() + self.w * self.theta.cos());
@@ -142,15 +245,18 @@ impl Plant for NonlinearPlant {
 
 /// The identified linear models with the identified actuator dynamics, unsaturated: the
 /// response the design predicts for the vehicle it was designed on (its reference). Deviations
-/// from the operating point: u̇ = (K(n − n0) − (u − u0))/T; a2θ̈ + a1θ̇ + θ = Kδe;
+/// from the operating point: u̇ = (K(n − n0) − (u − u0))/T (n the propeller speed, or its
+/// command where the speed model already holds the propeller lag); a2θ̈ + a1θ̇ + θ = Kδe;
 /// ż = −u0θ + w with the linearised heave model ẇ = θ1w + θ3u0q + θ4u0²δe where it exists;
-/// Tṙ + r = Kδr, ψ̇ = r; propellers ṅ = (n_ref − n)/τ_n, fins seed 2.33.
+/// Tṙ + r = Kδr, ψ̇ = r.
 pub struct LinearPlant {
     speed: Option<(f64, f64, f64)>,
     pitch: Option<(f64, f64, f64)>,
     heading: Option<(f64, f64)>,
-    heave: Option<Vec<f64>>,
-    act: Actuators,
+    heave: Option<Named>,
+    prop: Option<Actuator>,
+    elevator: Option<Actuator>,
+    rudder: Option<Actuator>,
     u_op: f64,
     n_op: f64,
     u0: f64,
@@ -162,8 +268,6 @@ pub struct LinearPlant {
     r: f64,
     psi: f64,
     n: f64,
-    de: [f64; 2],
-    dr: [f64; 2],
 }
 
 impl LinearPlant {
@@ -171,12 +275,20 @@ impl LinearPlant {
         let sp = p.speed.as_ref().ok();
         let (u_op, n_op) = sp.map(|s| (s.u0, s.n0_rpm)).unwrap_or((u_start, 0.0));
         let n_start = sp.map(|s| n_op + (u_start - u_op) / s.k).unwrap_or(0.0);
+        let with_prop = sp.is_some_and(|s| !s.includes_propeller);
         LinearPlant {
             speed: sp.map(|s| (s.k, s.t_s, s.u0)),
             pitch: p.pitch.as_ref().ok().map(|s| (s.k, s.a1, s.a2)),
             heading: p.heading.as_ref().ok().map(|s| (s.k, s.t_s)),
             heave: p.nonlinear.heave.clone(),
-            act: p.actuators.clone(),
+            prop: p
+                .propeller
+                .as_ref()
+                .ok()
+                .filter(|_| with_prop)
+                .map(|m| Actuator::new(m, n_start, None, None)),
+            elevator: fin(&p.elevator, &p.limits, false),
+            rudder: fin(&p.rudder, &p.limits, false),
             u_op,
             n_op,
             u0: u_start,
@@ -188,8 +300,6 @@ impl LinearPlant {
             r: 0.0,
             psi: 0.0,
             n: n_start,
-            de: [0.0; 2],
-            dr: [0.0; 2],
         }
     }
 }
@@ -207,29 +317,49 @@ impl Plant for LinearPlant {
     }
 
     fn advance(&mut self, cmd: &Command, dt: f64) {
-        let steps = (dt / 0.005).round().max(1.0) as usize;
-        let h = dt / steps as f64;
-        let a = self.act.clone();
+        let (steps, h) = substeps(dt);
+        let n_cmd = 0.5 * (cmd.n1_rpm + cmd.n2_rpm);
+        let n_ref = self.prop.as_mut().map(|a| a.delayed(n_cmd, dt));
+        let de_ref = self
+            .elevator
+            .as_mut()
+            .map(|a| a.delayed(cmd.elevator_rad, dt));
+        let dr_ref = self.rudder.as_mut().map(|a| a.delayed(cmd.rudder_rad, dt));
+        let th = |p: &Named, n: &str| p.get(n).copied().unwrap_or(0.0);
         for _ in 0..steps {
-            self.n += h * (0.5 * (cmd.n1_rpm + cmd.n2_rpm) - self.n) / a.propeller_tau_s;
-            servo(&a, &mut self.de, cmd.elevator_rad, h, false);
-            servo(&a, &mut self.dr, cmd.rudder_rad, h, false);
+            self.n = match (self.prop.as_mut(), n_ref) {
+                (Some(a), Some(r)) => {
+                    a.step(r, h);
+                    a.x
+                }
+                _ => n_cmd,
+            };
+            let mut de = 0.0;
+            if let (Some(a), Some(r)) = (self.elevator.as_mut(), de_ref) {
+                a.step(r, h);
+                de = a.x;
+            }
+            let mut dr = 0.0;
+            if let (Some(a), Some(r)) = (self.rudder.as_mut(), dr_ref) {
+                a.step(r, h);
+                dr = a.x;
+            }
             if let Some((k, t, _)) = self.speed {
                 self.u += h * (k * (self.n - self.n_op) - (self.u - self.u_op)) / t;
             }
             if let Some((k, a1, a2)) = self.pitch {
-                let qd = (k * self.de[0] - a1 * self.q - self.theta) / a2;
-                if let Some(th) = &self.heave {
+                let qd = (k * de - a1 * self.q - self.theta) / a2;
+                if let Some(p) = &self.heave {
                     self.w += h
-                        * (th[0] * self.w
-                            + th[2] * self.u0 * self.q
-                            + th[3] * self.u0 * self.u0 * self.de[0]);
+                        * (th(p, "th1") * self.w
+                            + th(p, "th3") * self.u0 * self.q
+                            + th(p, "th4") * self.u0 * self.u0 * de);
                 }
                 self.q += h * qd;
                 self.theta += h * self.q;
             }
             if let Some((k, t)) = self.heading {
-                self.r += h * (k * self.dr[0] - self.r) / t;
+                self.r += h * (k * dr - self.r) / t;
                 self.psi += h * self.r;
             }
             self.z += h * (-self.u0 * self.theta + self.w);
