@@ -618,23 +618,8 @@ fn cmd_fit(
         kinds.join(", ")
     );
     println!("held-out Fit: {}", tables::fit_line(&run.models));
-    let m = &run.models;
-    let v = |model: &str, p: &str| {
-        m.get(model)
-            .and_then(|me| me.chosen_result())
-            .and_then(|r| r.value(p))
-            .map(|x| format!("{x:.3}"))
-            .unwrap_or_else(|| "—".into())
-    };
-    println!(
-        "actuators: propeller τ {} / {} s, elevator τ {} s k {} /s, rudder τ {} s k {} /s",
-        v("propeller1", "tau"),
-        v("propeller2", "tau"),
-        v("elevator", "tau"),
-        v("elevator", "k"),
-        v("rudder", "tau"),
-        v("rudder", "k")
-    );
+    println!("actuators: {}", tables::actuator_line(&run.models));
+    println!("terms: {}", tables::structure_line(&run.models));
     print!("{}", tables::tune_summary(&run.tuned));
     for w in run.models.warnings.iter().take(5) {
         println!("warning: {w}");

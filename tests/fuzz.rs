@@ -122,14 +122,16 @@ proptest! {
             data[at % n] = b;
         }
         data.truncate(cut.min(data.len()));
+        // A message record is at least 31 bytes (opcode, length, channel, sequence, two times).
+        let bound = data.len() / 31 + 1;
         if let Ok(log) = McapLog::from_bytes("fuzz.mcap", data) {
             let _ = log.metadata();
             for t in log.topics().to_vec() {
                 let _ = log.schema(&t.name);
             }
-            // Bounded: at most the messages the file can hold.
-            let n = log.messages(None).take(10_000).count();
-            prop_assert!(n <= 10_000);
+            // Bounded: at most the messages the file's bytes can hold (one more is a defect).
+            let n = log.messages(None).take(bound + 1).count();
+            prop_assert!(n <= bound, "{} messages from a file that holds at most {}", n, bound);
         }
     }
 }

@@ -58,7 +58,7 @@ fn original() -> &'static Models {
 fn heldout(m: &Models, model: &str) -> f64 {
     m.get(model)
         .and_then(|me| me.chosen_result())
-        .and_then(|r| r.fit.heldout_mean.or(r.fit.estimation))
+        .and_then(|r| r.fit.heldout_mean)
         .unwrap_or(f64::NAN)
 }
 

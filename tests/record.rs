@@ -114,6 +114,7 @@ fn every_message_decodes_to_what_was_written() {
     for ((t, v), (tk, n1k, _, _, _)) in n1.iter().zip(&kept.commands) {
         assert_eq!((*t, *v), (*tk, *n1k));
     }
+    assert_eq!(de.len(), kept.commands.len());
     for ((_, v), (_, _, _, _, dek)) in de.iter().zip(&kept.commands) {
         assert_eq!(*v, *dek as f32 as f64);
     }
@@ -121,12 +122,16 @@ fn every_message_decodes_to_what_was_written() {
     let ox = series(&log, "/lolo/dr/odom", "pose.pose.position.x");
     let ou = series(&log, "/lolo/dr/odom", "twist.twist.linear.x");
     assert_eq!(ox.len(), kept.odom.len());
+    assert_eq!(ou.len(), kept.odom.len());
+    assert!(!kept.odom.is_empty());
     for (((t, x), (_, u)), (tk, p, v)) in ox.iter().zip(&ou).zip(&kept.odom) {
         assert_eq!((*t, *x, *u), (*tk, p[0], v[0]));
     }
     let depth = series(&log, "/lolo/dr/depth", "data");
     assert_eq!(depth, kept.depth);
     let tu = series(&log, "/lolo/sim/truth/odom", "twist.twist.linear.x");
+    assert!(!kept.truth_u.is_empty());
+    assert_eq!(tu.len(), kept.truth_u.len());
     for ((t, u), (tk, uk)) in tu.iter().zip(&kept.truth_u) {
         assert_eq!((*t, *u), (*tk, *uk as f32 as f64));
     }

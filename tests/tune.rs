@@ -60,10 +60,29 @@ fn fit_on_the_shipped_log_writes_everything_and_the_gains_fly() {
             "{l}"
         );
     }
-    assert!(j["spec"]["pitch"]["omega"].as_f64().is_some());
+    // ω chosen from the plant, with the rule that bound it; the reference steps follow the
+    // design (at most 5 % overshoot on the identified model, for ζ = 1).
+    assert_eq!(j["spec"]["pitch"]["omega"], "auto");
+    for l in loops {
+        let c = &l["omega_choice"];
+        assert_eq!(c["how"], "auto", "{l}");
+        assert!(!c["bound_by"].as_str().unwrap().is_empty(), "{l}");
+        assert_eq!(l["omega"], c["omega"]);
+        let os = l["on_model"]["metrics"]["overshoot_pct"].as_f64().unwrap();
+        assert!(
+            os <= 5.0,
+            "{}: overshoot {os:.1} % on the identified model",
+            l["name"]
+        );
+        assert!(
+            stdout.contains(&format!("{}: ω = ", l["name"].as_str().unwrap())),
+            "{stdout}"
+        );
+    }
+    assert!(stdout.contains("limits: "), "{stdout}");
     assert_eq!(j["schedule"].as_array().unwrap().len(), 6);
     // Verified against the truth the log carries, close to the design's reference.
-    for l in loops.iter().filter(|l| l["name"] != "pitch") {
+    for l in loops {
         let nise = l["on_truth"]["normalised_ise"].as_f64().unwrap();
         assert!(nise < 0.05, "{}: truth nISE {nise}", l["name"]);
         assert_eq!(
@@ -238,4 +257,306 @@ fn evaluate_a_case_prints_the_table_and_writes_csv() {
     assert!(dir.join("evaluate.csv").exists() && dir.join("results.md").exists());
     let (ok, _, err) = run(&["evaluate", "--cases", "7", "-o", dir.to_str().unwrap()]);
     assert!(!ok && err.contains("no case 7"), "{err}");
+}
+
+/// Runs `tune` on a changed copy of the shipped log's models (and a spec): (exit ok, stdout,
+/// gains.toml, gains.json).
+fn tune_changed(
+    dir: &Path,
+    name: &str,
+    change: impl Fn(&mut serde_json::Value),
+    spec: Option<&str>,
+) -> (bool, String, String, serde_json::Value) {
+    let m = dir.join("models.json");
+    if !m.exists() {
+        models_file(dir);
+    }
+    let mut v: serde_json::Value = serde_json::from_str(&read(&m)).unwrap();
+    change(&mut v);
+    let file = dir.join(format!("{name}.json"));
+    std::fs::write(&file, serde_json::to_string(&v).unwrap()).unwrap();
+    let out = dir.join(name);
+    let mut args = vec![
+        "tune".to_string(),
+        file.display().to_string(),
+        "-o".into(),
+        out.display().to_string(),
+        "--no-rrd".into(),
+    ];
+    if let Some(s) = spec {
+        let p = dir.join(format!("{name}.spec.toml"));
+        std::fs::write(&p, s).unwrap();
+        args.extend(["--spec".into(), p.display().to_string()]);
+    }
+    let a: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+    let (ok, stdout, err) = run(&a);
+    assert!(!err.contains("panicked"), "{err}");
+    let toml = std::fs::read_to_string(out.join("gains.toml")).unwrap_or_default();
+    let json = std::fs::read_to_string(out.join("gains.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or_default();
+    (ok, stdout, toml, json)
+}
+
+/// Every result of the named models gets `f`.
+fn each_result(v: &mut serde_json::Value, models: &[&str], f: impl Fn(&mut serde_json::Value)) {
+    for me in v["models"].as_array_mut().unwrap() {
+        if models.iter().any(|m| me["model"] == *m) {
+            for r in me["results"].as_array_mut().unwrap() {
+                f(r);
+            }
+        }
+    }
+}
+
+fn set_param(r: &mut serde_json::Value, name: &str, key: &str, to: serde_json::Value) {
+    for list in ["params", "derived"] {
+        for p in r[list].as_array_mut().unwrap() {
+            if p["name"] == name {
+                p[key] = to.clone();
+            }
+        }
+    }
+}
+
+/// Asserts that `loop_name` was refused for `why`, the exit code says so, and no gains of that
+/// loop were written (the others were).
+fn assert_refused(ok: bool, stdout: &str, toml: &str, loop_name: &str, why: &str) {
+    assert!(!ok, "the exit code must say a loop got no gains:\n{stdout}");
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with(loop_name) && l.contains("NO GAINS"))
+        .unwrap_or_else(|| panic!("{loop_name} not refused:\n{stdout}"));
+    assert!(
+        line.contains(why),
+        "{loop_name} refused for another reason: {line}"
+    );
+    assert!(
+        !toml.contains(&format!("[{loop_name}]")),
+        "gains for the refused {loop_name}:\n{toml}"
+    );
+    assert!(
+        toml.contains("[heading]") || loop_name == "heading",
+        "{toml}"
+    );
+}
+
+#[test]
+fn every_gate_trips_through_the_binary() {
+    let dir = tmp("gates");
+    // Held-out Fit below the gate: on the pitch loop's models.
+    let (ok, out, toml, _) = tune_changed(
+        &dir,
+        "low-fit",
+        |v| {
+            each_result(v, &["pitch", "pitch_linear"], |r| {
+                r["fit"]["heldout_mean"] = 55.0.into()
+            })
+        },
+        None,
+    );
+    assert_refused(ok, &out, &toml, "pitch", "held-out Fit of 55.0 % < 70 %");
+    assert!(out.contains("depth    NO GAINS"), "{out}");
+    // No held-out Fit at all (a simulation that diverged, or too little data): refused, not skipped.
+    let (ok, out, toml, _) = tune_changed(
+        &dir,
+        "no-fit",
+        |v| {
+            each_result(v, &["yaw", "heading_linear"], |r| {
+                r["fit"]["heldout_mean"] = serde_json::Value::Null
+            })
+        },
+        None,
+    );
+    assert_refused(ok, &out, &toml, "heading", "has no held-out Fit");
+    // σ above the gate, and an unknown σ, on the model the loop is designed on.
+    let (ok, out, toml, _) = tune_changed(
+        &dir,
+        "sigma",
+        |v| {
+            each_result(v, &["speed_linear"], |r| {
+                set_param(r, "K", "std_err", 1.0.into())
+            })
+        },
+        None,
+    );
+    assert_refused(ok, &out, &toml, "speed", "too uncertain");
+    let (ok, out, toml, _) = tune_changed(
+        &dir,
+        "nan-sigma",
+        |v| {
+            each_result(v, &["speed_linear"], |r| {
+                set_param(r, "tau", "std_err", serde_json::Value::Null)
+            })
+        },
+        None,
+    );
+    assert_refused(ok, &out, &toml, "speed", "no usable standard error");
+    // An unstable plant, and a wrong-signed one.
+    let (ok, out, toml, _) = tune_changed(
+        &dir,
+        "unstable",
+        |v| {
+            each_result(v, &["heading_linear"], |r| {
+                set_param(r, "tau", "value", (-3.0).into())
+            })
+        },
+        None,
+    );
+    assert_refused(ok, &out, &toml, "heading", "unstable");
+    let (ok, out, toml, _) = tune_changed(
+        &dir,
+        "wrong-sign",
+        |v| {
+            each_result(v, &["speed_linear"], |r| {
+                set_param(r, "K", "value", (-0.002).into())
+            })
+        },
+        None,
+    );
+    assert_refused(ok, &out, &toml, "speed", "wrong sign");
+    // A failed closed-loop check on the identified model refuses (the spec's ω is far too fast
+    // for the propellers), or only warns when the spec says so.
+    let (ok, out, toml, _) = tune_changed(&dir, "check", |_| {}, Some("[speed]\nomega = 3.0\n"));
+    assert_refused(ok, &out, &toml, "speed", "at the spec's ω = 3.0000 rad/s");
+    assert!(
+        out.contains("the rules hold for ω in"),
+        "the feasible range is given:\n{out}"
+    );
+    let (ok, out, toml, _) = tune_changed(
+        &dir,
+        "check-warn",
+        |_| {},
+        Some("[speed]\nomega = 3.0\n[gates]\nrefuse_failed_checks = false\n"),
+    );
+    assert!(ok && toml.contains("[speed]"), "{out}");
+    assert!(out.contains("warning: speed: at the spec's ω"), "{out}");
+}
+
+#[test]
+fn an_actuator_that_was_not_identified_refuses_its_loops_unless_the_spec_gives_it() {
+    let dir = tmp("actuator");
+    let gone = |v: &mut serde_json::Value| {
+        for me in v["models"].as_array_mut().unwrap() {
+            if me["model"] == "propeller1" || me["model"] == "propeller2" {
+                me["error"] = "the log has no `n1` signal".into();
+            }
+        }
+    };
+    let (ok, out, toml, _) = tune_changed(&dir, "no-prop", gone, None);
+    assert_refused(
+        ok,
+        &out,
+        &toml,
+        "speed",
+        "the propeller could not be identified",
+    );
+    assert!(out.contains("[actuators]"), "{out}");
+    let (ok, out, toml, j) = tune_changed(
+        &dir,
+        "given-prop",
+        gone,
+        Some("[actuators]\npropeller_time_constant_s = 0.5\n"),
+    );
+    assert!(ok && toml.contains("[speed]"), "{out}");
+    assert!(
+        j["plants"]["propeller"]["Ok"]["source"]
+            .as_str()
+            .unwrap()
+            .contains("given in the spec"),
+        "{}",
+        j["plants"]["propeller"]
+    );
+}
+
+/// Phase margin of L(jω) by an independent sweep: the crossover by bisection on |L| = 1.
+fn phase_margin(l: impl Fn(f64) -> (f64, f64)) -> f64 {
+    let mag = |w: f64| {
+        let (re, im) = l(w);
+        (re * re + im * im).sqrt()
+    };
+    let (mut lo, mut hi) = (1e-4f64, 1e3f64);
+    for _ in 0..200 {
+        let mid = (lo * hi).sqrt();
+        if mag(mid) > 1.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let (re, im) = l(lo);
+    180.0 + im.atan2(re).to_degrees()
+}
+
+fn cmul(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
+    (a.0 * b.0 - a.1 * b.1, a.0 * b.1 + a.1 * b.0)
+}
+
+fn cdiv(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
+    let d = b.0 * b.0 + b.1 * b.1;
+    ((a.0 * b.0 + a.1 * b.1) / d, (a.1 * b.0 - a.0 * b.1) / d)
+}
+
+#[test]
+fn the_speed_margins_count_the_propeller_lag_once() {
+    let dir = tmp("lag-once");
+    // As estimated: whichever speed model was chosen; and with only the ARX model (fitted from
+    // the propeller command, its lag inside).
+    for (name, arx_only) in [("as-is", false), ("arx", true)] {
+        let (ok, out, _, j) = tune_changed(
+            &dir,
+            name,
+            |v| {
+                if arx_only {
+                    for me in v["models"].as_array_mut().unwrap() {
+                        if me["model"] == "speed_linear" {
+                            let rs = me["results"].as_array_mut().unwrap();
+                            rs.retain(|r| r["estimator"] != "Linearised");
+                        }
+                    }
+                }
+            },
+            None,
+        );
+        assert!(ok, "{out}");
+        let l = j["loops"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|l| l["name"] == "speed")
+            .unwrap();
+        let p = &j["plants"]["speed"]["Ok"];
+        let includes = p["includes_propeller"].as_bool().unwrap();
+        assert_eq!(
+            includes,
+            arx_only
+                || !l["model"]["estimator"]
+                    .as_str()
+                    .unwrap()
+                    .contains("linearised")
+        );
+        let (k, t) = (p["k"].as_f64().unwrap(), p["t_s"].as_f64().unwrap());
+        let tau_p = j["plants"]["propeller"]["Ok"]["tau_s"].as_f64().unwrap();
+        let (kp, ki) = (
+            l["parallel"]["kp"].as_f64().unwrap(),
+            l["parallel"]["ki"].as_f64().unwrap(),
+        );
+        let pm = phase_margin(|w| {
+            let c = (kp, -ki / w);
+            let g = cdiv((k, 0.0), (1.0, w * t));
+            let lag = if includes {
+                (1.0, 0.0)
+            } else {
+                cdiv((1.0, 0.0), (1.0, w * tau_p))
+            };
+            cmul(cmul(c, g), lag)
+        });
+        let got = l["margins"]["phase_margin_deg"].as_f64().unwrap();
+        assert!(
+            (got - pm).abs() < 0.5,
+            "{name}: phase margin {got:.2}° vs {pm:.2}° (lag {})",
+            !includes
+        );
+    }
 }

@@ -176,7 +176,7 @@ mod tests {
         g.output_min = -100.0;
         g.output_max = 100.0;
         g.setpoint_weight = 0.3;
-        let dt = 1e-4;
+        let dt = 5e-4;
         let (mut y1, mut y2, mut integral) = (0.0, 0.0, 0.0);
         let mut pid = Pid::new(g);
         let mut pre = Prefilter::default();

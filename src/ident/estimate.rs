@@ -383,45 +383,56 @@ fn fit_model(ds: &Dataset, st: &dyn Structure, data: &ModelData) -> ModelEstimat
     };
     // Cross-validation folds: k-fold over maneuvers where there are several and every
     // training set is well-posed; otherwise the halves of each maneuver.
-    let kfold_ok = !data.kfold.is_empty()
-        && data
-            .kfold
+    type FoldFit = Option<(Estimate, Option<Estimate>)>;
+    let fit_folds = |folds: &[(Vec<Piece>, Vec<Piece>)]| -> Vec<FoldFit> {
+        folds
             .iter()
-            .all(|(tp, _)| fit_pieces(st, tp, Some(&reference)).is_ok());
-    let (folds, scheme) = if kfold_ok {
+            .map(|(tp, _)| fit_pieces(st, tp, Some(&reference)).ok())
+            .collect()
+    };
+    let kfold = fit_folds(&data.kfold);
+    let (folds, fold_estimates, scheme) = if !kfold.is_empty() && kfold.iter().all(|f| f.is_some())
+    {
         (
             &data.kfold,
+            kfold,
             format!("k-fold over {} maneuvers", data.segs.len()),
         )
-    } else if !data.halves.is_empty() {
-        (&data.halves, "halves of each maneuver (2-fold)".to_string())
     } else {
-        (
-            &data.halves,
-            "none (too little data to hold any out)".to_string(),
-        )
+        {
+            let f = fit_folds(&data.halves);
+            let scheme = if f.iter().all(|f| f.is_none()) {
+                "none (too little data to hold any out)".to_string()
+            } else {
+                "halves of each maneuver (2-fold)".to_string()
+            };
+            (&data.halves, f, scheme)
+        }
     };
     let mut fold_fits: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
     // Held-out simulations, kept for the report: (estimator, piece, simulated).
     let mut heldout_sims: Vec<(Estimator, &Piece, Vec<f64>)> = Vec::new();
-    for (train, val) in folds {
-        if let Ok((l, i)) = fit_pieces(st, train, Some(&reference)) {
-            fold_fits
-                .entry("LS")
-                .or_default()
-                .push(fit_on(st, &l.theta, val).unwrap_or(f64::NAN));
-            if let Some(i) = &i {
-                fold_fits
-                    .entry("IV")
-                    .or_default()
-                    .push(fit_on(st, &i.theta, val).unwrap_or(f64::NAN));
-            }
+    for ((_, val), fitted) in folds.iter().zip(&fold_estimates) {
+        let Some((l, i)) = fitted else { continue };
+        let mut score_on = |est: Estimator, theta: &[f64]| {
+            let mut y = Vec::new();
+            let mut yhat = Vec::new();
             for p in val {
-                heldout_sims.push((Estimator::LS, p, st.simulate(&l.theta, p)));
-                if let Some(i) = &i {
-                    heldout_sims.push((Estimator::IV, p, st.simulate(&i.theta, p)));
-                }
+                let sim = st.simulate(theta, p);
+                let meas = st.measured(p);
+                let n = sim.len().min(meas.len());
+                y.extend_from_slice(&meas[..n]);
+                yhat.extend_from_slice(&sim[..n]);
+                heldout_sims.push((est, p, sim));
             }
+            fold_fits
+                .entry(est.as_str())
+                .or_default()
+                .push(fit_percent(&y, &yhat).unwrap_or(f64::NAN));
+        };
+        score_on(Estimator::LS, &l.theta);
+        if let Some(i) = i {
+            score_on(Estimator::IV, &i.theta);
         }
     }
     for (est, e) in [(Estimator::LS, Some(&ls)), (Estimator::IV, iv.as_ref())] {
@@ -438,6 +449,7 @@ fn fit_model(ds: &Dataset, st: &dyn Structure, data: &ModelData) -> ModelEstimat
             estimator: est,
             params: params_of(st, e),
             derived: st.derived(&e.theta, &e.cov, st.period(ds.h())),
+            cov: e.cov.clone(),
             condition: e.condition,
             sigma2: e.sigma2,
             samples: e.n,
@@ -511,31 +523,39 @@ fn select_actuator(
     rate_limit: Option<f64>,
 ) -> ModelEstimate {
     let max_delay = (0.15 * ds.rate_hz).round() as usize;
-    let mut cands = Vec::new();
+    let data = match ModelData::new(ds, segs, &[cmd, fb], opts) {
+        Ok(d) => d,
+        Err((weak, e)) => {
+            return failed(
+                &Arx::actuator(name, cmd, fb, false, 0, None),
+                segs,
+                &weak,
+                e,
+            )
+        }
+    };
+    // Each family (order, rate limit) over growing dead times, until the Fit has fallen two
+    // points below the family's best: longer dead times only fall further.
+    let mut fitted: Vec<(Arx, ModelEstimate)> = Vec::new();
+    let limits: Vec<Option<f64>> = match rate_limit {
+        Some(l) => vec![None, Some(l)],
+        None => vec![None],
+    };
     for second in [false, true] {
-        for delay in 0..=max_delay {
-            for rl in [None, rate_limit] {
-                if rl.is_none() || rate_limit.is_some() {
-                    cands.push(Arx::actuator(name, cmd, fb, second, delay, rl));
+        for rl in &limits {
+            let mut family_best = f64::NEG_INFINITY;
+            for delay in 0..=max_delay {
+                let c = Arx::actuator(name, cmd, fb, second, delay, *rl);
+                let me = fit_model(ds, &c, &data);
+                let s = score(&me).unwrap_or(f64::NEG_INFINITY);
+                family_best = family_best.max(s);
+                fitted.push((c, me));
+                if s < family_best - 2.0 {
+                    break;
                 }
             }
         }
-        if rate_limit.is_some() {
-            // [None, Some] both pushed above; a None limit twice is avoided by the filter.
-        }
     }
-    cands.dedup_by(|a, b| a.na == b.na && a.delay == b.delay && a.rate_limit == b.rate_limit);
-    let data = match ModelData::new(ds, segs, &[cmd, fb], opts) {
-        Ok(d) => d,
-        Err((weak, e)) => return failed(&cands[0], segs, &weak, e),
-    };
-    let fitted: Vec<(Arx, ModelEstimate)> = cands
-        .into_iter()
-        .map(|c| {
-            let me = fit_model(ds, &c, &data);
-            (c, me)
-        })
-        .collect();
     // A candidate without a continuous-time reading (e.g. a negative real pole) cannot be used.
     let usable = |me: &ModelEstimate| {
         me.error.is_none()
@@ -851,26 +871,189 @@ fn set_truth(me: &mut ModelEstimate, values: &[(&str, f64)]) {
 }
 
 /// Adds to a linear loop model the same model read off the chosen nonlinear estimate at the
-/// loop's operating speed, as an extra result beside its ARX estimates.
+/// loop's operating speed, as an extra result beside its ARX estimates: its standard errors
+/// propagated from the nonlinear estimate's covariance (first order), its held-out Fit on the
+/// loop's own data (`score`, the ARX structure of the linear model, with the offset fitted on
+/// each training split).
 fn add_linearised(
     lin: &mut ModelEstimate,
     nl: &ModelEstimate,
+    score: &Arx,
+    data: Option<&ModelData>,
     read_off: impl Fn(&super::models::Named, f64) -> Option<Vec<Param>>,
 ) {
     let (Some(r), Some(u0)) = (nl.chosen_result(), lin.operating_speed_m_s) else {
         return;
     };
-    if let Some(derived) = read_off(&r.named(), u0) {
-        lin.results.push(EstimatorResult {
-            estimator: Estimator::Linearised,
-            params: vec![],
-            derived,
-            condition: f64::NAN,
-            sigma2: f64::NAN,
-            samples: 0,
-            fit: FitScores::default(),
-        });
+    let named = r.named();
+    let Some(mut derived) = read_off(&named, u0) else {
+        return;
+    };
+    // σ by first-order propagation: var(g) = ∇gᵀ Σ ∇g, the gradient by central differences.
+    let np = r.params.len();
+    if r.cov.len() == np * np {
+        let mut grad = vec![vec![0.0; np]; derived.len()];
+        for (j, pj) in r.params.iter().enumerate() {
+            let d = (pj.value.abs() * 1e-6).max(1e-12);
+            let at = |delta: f64| {
+                let mut t = named.clone();
+                t.insert(pj.name.clone(), pj.value + delta);
+                read_off(&t, u0)
+            };
+            if let (Some(a), Some(b)) = (at(d), at(-d)) {
+                for i in 0..derived.len() {
+                    grad[i][j] = (a[i].value - b[i].value) / (2.0 * d);
+                }
+            }
+        }
+        for (i, p) in derived.iter_mut().enumerate() {
+            let mut var = 0.0;
+            for a in 0..np {
+                for b in 0..np {
+                    var += grad[i][a] * r.cov[a * np + b] * grad[i][b];
+                }
+            }
+            p.std_err = var.max(0.0).sqrt();
+        }
     }
+    let fit = data
+        .map(|d| {
+            linearised_fit(
+                score,
+                &derived,
+                d,
+                lin.chosen_result().map(|r| r.fit.scheme.as_str()),
+            )
+        })
+        .unwrap_or_default();
+    lin.results.push(EstimatorResult {
+        estimator: Estimator::Linearised,
+        params: vec![],
+        derived,
+        cov: vec![],
+        condition: f64::NAN,
+        sigma2: f64::NAN,
+        samples: 0,
+        fit,
+    });
+}
+
+/// The discrete coefficients (a…, b…) of a continuous loop model at the ARX's period: poles
+/// mapped by z = e^{sh}, the static gain kept.
+fn discretised(arx: &Arx, derived: &[Param], h: f64) -> Option<Vec<f64>> {
+    let v = |n: &str| derived.iter().find(|p| p.name == n).map(|p| p.value);
+    match arx.continuous {
+        "first_order" => {
+            let (k, t) = (v("K")?, v("tau")?);
+            let a = (-h / t).exp();
+            Some(vec![-a, k * (1.0 - a)])
+        }
+        "pitch" => {
+            let (k, a1, a2) = (v("K")?, v("a1")?, v("a2")?);
+            // Poles of a2 s² + a1 s + 1.
+            let disc = a1 * a1 - 4.0 * a2;
+            let (c1, c2) = if disc >= 0.0 {
+                let (s1, s2) = (
+                    (-a1 + disc.sqrt()) / (2.0 * a2),
+                    (-a1 - disc.sqrt()) / (2.0 * a2),
+                );
+                let (z1, z2) = ((s1 * h).exp(), (s2 * h).exp());
+                (-(z1 + z2), z1 * z2)
+            } else {
+                let (re, im) = (-a1 / (2.0 * a2), (-disc).sqrt() / (2.0 * a2));
+                let r = (re * h).exp();
+                (-2.0 * r * (im * h).cos(), r * r)
+            };
+            let b = k * (1.0 + c1 + c2) / 2.0;
+            Some(vec![c1, c2, b, b])
+        }
+        _ => None,
+    }
+}
+
+/// Held-out Fit of a linearised model on the linear model's data: the offset c is fitted on
+/// each training split, the simulation scored on the held-out one.
+fn linearised_fit(
+    arx: &Arx,
+    derived: &[Param],
+    data: &ModelData,
+    scheme: Option<&str>,
+) -> FitScores {
+    let h = arx.period(data.all.first().map(|p| p.h).unwrap_or(0.05));
+    let Some(ab) = discretised(arx, derived, h) else {
+        return FitScores::default();
+    };
+    let offset = |ps: &[Piece]| {
+        let mut sum = 0.0;
+        let mut n = 0usize;
+        for p in ps {
+            let (rows, y) = arx.rows(p, None);
+            for (r, yv) in rows.iter().zip(&y) {
+                let pred: f64 = r.iter().zip(&ab).map(|(a, b)| a * b).sum();
+                sum += yv - pred;
+                n += 1;
+            }
+        }
+        (n > 0).then(|| sum / n as f64)
+    };
+    let with_c = |c: f64| ab.iter().copied().chain([c]).collect::<Vec<f64>>();
+    let kfold = scheme.is_some_and(|s| s.starts_with("k-fold")) && !data.kfold.is_empty();
+    let folds = if kfold { &data.kfold } else { &data.halves };
+    let fits: Vec<f64> = folds
+        .iter()
+        .map(|(train, val)| {
+            offset(train)
+                .and_then(|c| fit_on(arx, &with_c(c), val))
+                .unwrap_or(f64::NAN)
+        })
+        .collect();
+    let (m, s) = if fits.iter().all(|f| f.is_finite()) {
+        mean_std(&fits)
+    } else {
+        (None, None)
+    };
+    FitScores {
+        estimation: offset(&data.all).and_then(|c| fit_on(arx, &with_c(c), &data.all)),
+        heldout_mean: m,
+        heldout_std: s,
+        heldout_folds: fits,
+        scheme: format!(
+            "{} (the linearised model on the loop's data, offset fitted on each training split)",
+            if kfold {
+                "k-fold over maneuvers"
+            } else {
+                "halves of each maneuver"
+            }
+        ),
+        diverged_s: None,
+    }
+}
+
+/// A linear loop model (METHOD.md §3.3): the ARX estimate, and the same model read off the
+/// nonlinear one, scored on the same data by `score` (the ARX structure on the input the
+/// linearised model takes).
+fn linear_model(
+    ds: &Dataset,
+    arx: &Arx,
+    score: &Arx,
+    segs: &[&Segment],
+    opts: &EstimateOptions,
+    nl: &ModelEstimate,
+    read_off: impl Fn(&super::models::Named, f64) -> Option<Vec<Param>>,
+) -> ModelEstimate {
+    let mut signals = arx.signals();
+    for s in score.signals() {
+        if !signals.contains(&s) {
+            signals.push(s);
+        }
+    }
+    let data = ModelData::new(ds, segs, &signals, opts).ok();
+    let mut me = match &data {
+        Some(d) => fit_model(ds, arx, d),
+        None => estimate_structure(ds, arx, segs, opts),
+    };
+    add_linearised(&mut me, nl, score, data.as_ref(), read_off);
+    me
 }
 
 fn p(name: &str, unit: &str, meaning: &str, value: f64) -> Param {
@@ -986,11 +1169,26 @@ pub fn estimate(ds: &Dataset, segs: &Segments, log_sha256: &str, opts: &Estimate
         delay: 0,
         rate_limit: None,
     };
-    let mut speed_lin = estimate_structure(
+    let speed_arx = arx1("speed_linear", Signal::N1Cmd, Signal::U, "u[k+1] = -a1_z u[k] + b1_z n_ref[k] + c_z at 5 Hz  (K_u/(1 + s T_u), per RPM of both propellers)");
+    let speed_score = Arx {
+        input: Signal::N1,
+        ..arx1("speed_linear", Signal::N1, Signal::U, "")
+    };
+    let mut speed_lin = linear_model(
         ds,
-        &arx1("speed_linear", Signal::N1Cmd, Signal::U, "u[k+1] = -a1_z u[k] + b1_z n_ref[k] + c_z at 5 Hz  (K_u/(1 + s T_u), per RPM of both propellers)"),
+        &speed_arx,
+        &speed_score,
         &speed,
         opts,
+        &surge,
+        |th, u0| {
+            let (k, t, n0) = linear::speed_from_surge(th, u0)?;
+            Some(vec![
+                p("tau", "s", "-1/(th1 + 2 th2 u0) of the surge model", t),
+                p("K", "(m/s)/RPM", "2 th3 n0 T_u of the surge model", k),
+                p("n0", "RPM", "steady propeller speed at u0", n0),
+            ])
+        },
     );
     let pitch_arx = Arx {
         name: "pitch_linear",
@@ -1007,41 +1205,43 @@ pub fn estimate(ds: &Dataset, segs: &Segments, log_sha256: &str, opts: &Estimate
         delay: 0,
         rate_limit: None,
     };
-    let mut pitch_lin = estimate_structure(ds, &pitch_arx, &pitch, opts);
-    let mut heading_lin = estimate_structure(
+    let mut pitch_lin = linear_model(
         ds,
-        &arx1(
-            "heading_linear",
-            Signal::Rudder,
-            Signal::R,
-            "r[k+1] = -a1_z r[k] + b1_z dr[k] + c_z at 5 Hz  (psi/dr = K/(s (1 + s T)))",
-        ),
+        &pitch_arx,
+        &pitch_arx,
+        &pitch,
+        opts,
+        &pitch_nl,
+        |th, u0| {
+            let (k, a1, a2) = linear::pitch_from_nonlinear(th, u0)?;
+            Some(vec![
+                p("K", "rad/rad", "-th4 u0^2/th3 of the pitch model", k),
+                p("a1", "s", "th1/th3 of the pitch model", a1),
+                p("a2", "s^2", "-1/th3 of the pitch model", a2),
+            ])
+        },
+    );
+    let heading_arx = arx1(
+        "heading_linear",
+        Signal::Rudder,
+        Signal::R,
+        "r[k+1] = -a1_z r[k] + b1_z dr[k] + c_z at 5 Hz  (psi/dr = K/(s (1 + s T)))",
+    );
+    let mut heading_lin = linear_model(
+        ds,
+        &heading_arx,
+        &heading_arx,
         &of_kinds(segs, &[Yaw]),
         opts,
+        &yaw_nl,
+        |th, u0| {
+            let (k, t) = linear::heading_from_yaw(th, u0)?;
+            Some(vec![
+                p("tau", "s", "-1/th1 of the yaw model", t),
+                p("K", "(rad/s)/rad", "th3 u0^2 T of the yaw model", k),
+            ])
+        },
     );
-    add_linearised(&mut speed_lin, &surge, |th, u0| {
-        let (k, t, n0) = linear::speed_from_surge(th, u0)?;
-        Some(vec![
-            p("tau", "s", "-1/(th1 + 2 th2 u0) of the surge model", t),
-            p("K", "(m/s)/RPM", "2 th3 n0 T_u of the surge model", k),
-            p("n0", "RPM", "steady propeller speed at u0", n0),
-        ])
-    });
-    add_linearised(&mut pitch_lin, &pitch_nl, |th, u0| {
-        let (k, a1, a2) = linear::pitch_from_nonlinear(th, u0)?;
-        Some(vec![
-            p("K", "rad/rad", "-th4 u0^2/th3 of the pitch model", k),
-            p("a1", "s", "th1/th3 of the pitch model", a1),
-            p("a2", "s^2", "-1/th3 of the pitch model", a2),
-        ])
-    });
-    add_linearised(&mut heading_lin, &yaw_nl, |th, u0| {
-        let (k, t) = linear::heading_from_yaw(th, u0)?;
-        Some(vec![
-            p("tau", "s", "-1/th1 of the yaw model", t),
-            p("K", "(rad/s)/rad", "th3 u0^2 T of the yaw model", k),
-        ])
-    });
     if let Some(t) = &truth {
         if let Some((k, tau)) = speed_lin.operating_speed_m_s.and_then(|u0| t.speed(u0)) {
             set_truth(&mut speed_lin, &[("K", k), ("tau", tau)]);

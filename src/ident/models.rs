@@ -81,6 +81,9 @@ pub struct EstimatorResult {
     pub params: Vec<Param>,
     /// Continuous-time quantities derived from the parameters (τ, K, a1, a2, …).
     pub derived: Vec<Param>,
+    /// The parameter covariance, p×p row-major (for propagating errors to what is derived).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub cov: Vec<f64>,
     #[serde(with = "nan_as_null")]
     pub condition: f64,
     #[serde(with = "nan_as_null")]

@@ -29,6 +29,20 @@ impl Piece {
     pub fn f(&self, s: Signal) -> &[f64] {
         self.filt.get(&s).map(|v| v.as_slice()).unwrap_or(&[])
     }
+    /// Every signal's raw (or low-passed) series, indexed by `Signal as usize` (empty when
+    /// absent): the inner loops read them without a map look-up.
+    fn table(&self, filtered: bool) -> [&[f64]; Signal::ALL.len()] {
+        let mut t: [&[f64]; Signal::ALL.len()] = [&[]; Signal::ALL.len()];
+        for s in Signal::ALL {
+            t[s as usize] = if filtered { self.f(s) } else { self.r(s) };
+        }
+        t
+    }
+}
+
+/// Sample k of a signal from a table (NaN where absent).
+fn at(t: &[&[f64]], s: Signal, k: usize) -> f64 {
+    t[s as usize].get(k).copied().unwrap_or(f64::NAN)
 }
 
 pub struct ParamSpec {
@@ -403,6 +417,7 @@ impl Nonlinear {
         let n = p.len();
         let kin = self.pitch_kinematics();
         let (phi, r) = (p.r(S::Phi), p.r(S::R));
+        let raw = p.table(false);
         let mut x = p.f(self.state)[0];
         let mut theta = if kin { p.f(S::Theta)[0] } else { 0.0 };
         let (mut xs, mut ts) = (Vec::with_capacity(n), Vec::with_capacity(n));
@@ -417,7 +432,7 @@ impl Nonlinear {
                     } else if kin && s == S::Theta {
                         t
                     } else {
-                        p.r(s).get(k).copied().unwrap_or(f64::NAN)
+                        at(&raw, s, k)
                     }
                 };
                 let td = if kin {
@@ -499,6 +514,7 @@ impl Structure for Nonlinear {
             }
             t
         });
+        let filt = p.table(true);
         continuous_rows(p, self.state, sim, |k, x| {
             let get = |s: Signal| {
                 if s == self.state {
@@ -506,7 +522,7 @@ impl Structure for Nonlinear {
                 } else if let (true, Some(t)) = (s == S::Theta, sim_theta.as_ref()) {
                     t[k]
                 } else {
-                    p.f(s).get(k).copied().unwrap_or(f64::NAN)
+                    at(&filt, s, k)
                 }
             };
             self.terms.iter().map(|t| (t.f)(&get)).collect()

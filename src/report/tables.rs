@@ -319,12 +319,98 @@ pub fn tune_summary(t: &crate::tune::TuneResult) -> String {
             .unwrap_or_else(|| "-".into());
         let _ = writeln!(out, "{:<8} {:<36} {:<22} {:<30} {}", l.name, g, m, s, tr);
     }
+    for l in t.loops.iter().filter(|l| l.refused.is_none()) {
+        if let Some(c) = &l.omega_choice {
+            let _ = writeln!(
+                out,
+                "{}: ω = {:.3} rad/s ({}{}), setpoint weight b = {:.2}",
+                l.name,
+                c.omega,
+                if c.how == "auto" {
+                    format!("auto, bound by {}", c.bound_by)
+                } else {
+                    "the spec's".into()
+                },
+                c.feasible
+                    .map(|f| format!(
+                        "; the rules hold for {}–{}",
+                        crate::tune::plants::short(f[0]),
+                        crate::tune::plants::short(f[1])
+                    ))
+                    .unwrap_or_default(),
+                l.setpoint_weight
+            );
+        }
+    }
+    let lim = &t.plants.limits;
+    let _ = writeln!(out, "limits: {}", lim.sources.join(", "));
+    for g in &lim.guessed {
+        let _ = writeln!(out, "warning: limit {g}");
+    }
     for l in &t.loops {
         for w in &l.warnings {
             let _ = writeln!(out, "warning: {w}");
         }
     }
     out
+}
+
+/// The actuator models the data chose, on one line.
+pub fn actuator_line(m: &Models) -> String {
+    let mut parts = Vec::new();
+    for name in ["propeller1", "propeller2", "elevator", "rudder"] {
+        let Some(me) = m.get(name) else { continue };
+        let Some(r) = me.chosen_result().filter(|_| me.error.is_none()) else {
+            parts.push(format!("{name} —"));
+            continue;
+        };
+        let v = |p: &str| r.value(p).unwrap_or(f64::NAN);
+        let mut s = format!(
+            "{name} {} T63 {:.3} s",
+            if r.value("k").is_some() {
+                "2nd order"
+            } else {
+                "1st order"
+            },
+            v("time_constant_s")
+        );
+        if v("delay_s") > 0.0 {
+            s.push_str(&format!(" + {:.0} ms", 1e3 * v("delay_s")));
+        }
+        if let Some(rl) = r.value("rate_limit") {
+            s.push_str(&format!(" ≤ {:.0}°/s", rl.to_degrees()));
+        }
+        parts.push(s);
+    }
+    parts.join(", ")
+}
+
+/// The terms the data chose beyond the core ones, and those it dropped, on one line.
+pub fn structure_line(m: &Models) -> String {
+    let mut parts = Vec::new();
+    for me in m.models.iter().filter(|me| me.family == "nonlinear") {
+        let added: Vec<&str> = me
+            .candidates
+            .iter()
+            .filter(|c| c.chosen)
+            .map(|c| c.label.as_str())
+            .collect();
+        let dropped: Vec<String> = me
+            .notes
+            .iter()
+            .filter(|n| n.contains(" dropped: "))
+            .map(|n| format!("− {}", n.split(" dropped: ").next().unwrap_or("")))
+            .collect();
+        if !added.is_empty() || !dropped.is_empty() {
+            let all: Vec<String> = added.iter().map(|s| s.to_string()).chain(dropped).collect();
+            parts.push(format!("{} {}", me.model, all.join(" ")));
+        }
+    }
+    if parts.is_empty() {
+        "the core terms of every model".into()
+    } else {
+        parts.join("; ")
+    }
 }
 
 /// Held-out Fit of the main models on one line.

@@ -163,7 +163,7 @@ struct Candidate {
 
 /// How long a step of a loop designed at ω is watched: long enough for it to settle.
 fn horizon(omega: f64) -> f64 {
-    (10.0 / omega).clamp(30.0, 300.0)
+    (10.0 / omega).clamp(60.0, 300.0)
 }
 
 /// The loop's plant, or why it has none; and the actuator it needs.
@@ -511,7 +511,7 @@ fn step_rules(cx: &Ctx, r: &Response, test: &StepTest) -> Vec<String> {
     let frac = cx.spec.auto.peak_fraction;
     if !(used <= frac) {
         broken.push(format!(
-            "actuator room: the {} step uses {:.0} % > {:.0} % of it on the identified model",
+            "actuator room: the {} step uses {:.1} % > {:.0} % of it on the identified model",
             test.lp.as_str(),
             100.0 * used,
             100.0 * frac

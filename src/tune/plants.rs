@@ -80,17 +80,6 @@ impl ActuatorModel {
     pub fn bandwidth(&self) -> f64 {
         1.0 / (self.time_constant_s + self.delay_s)
     }
-    fn describe(&self) -> String {
-        format!(
-            "{} order, T63 {:.3} s, dead time {:.3} s{}",
-            if self.order == 2 { "second" } else { "first" },
-            self.time_constant_s,
-            self.delay_s,
-            self.rate_limit
-                .map(|r| format!(", rate limit {r:.3}/s"))
-                .unwrap_or_default()
-        )
-    }
 }
 
 /// The vehicle's limits the designs respect, each with where it came from.
@@ -400,6 +389,21 @@ fn actuator(
     ))
 }
 
+/// A number with the digits that matter.
+pub fn short(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        format!("{v}")
+    } else if v.abs() >= 100.0 {
+        format!("{v:.0}")
+    } else if v.abs() >= 1.0 {
+        format!("{v:.2}")
+    } else if v.abs() >= 0.01 {
+        format!("{v:.3}")
+    } else {
+        format!("{v:.2e}")
+    }
+}
+
 /// The vehicle's limits: the spec's, else the declared ones (topic map or log metadata), else
 /// the largest commands the log holds, said so.
 fn limits(m: &Models, spec: &Spec, fin_rate_identified: Option<f64>) -> VehicleLimits {
@@ -424,7 +428,7 @@ fn limits(m: &Models, spec: &Spec, fin_rate_identified: Option<f64>) -> VehicleL
         } else {
             return None;
         };
-        sources.push(format!("{name} = {v:.4} {unit} ({src})"));
+        sources.push(format!("{name} = {} {unit} ({src})", short(v)));
         Some(v)
     };
     let d = declared.map(|d| d.limits.clone()).unwrap_or_default();
