@@ -4,7 +4,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::vehicle::dynamics::{ix, linearise, trim_rpm, State};
+use crate::vehicle::dynamics::{ix, linearise, trim_rpm, ServoLaw, State};
 use crate::vehicle::{Command, Params, Vehicle};
 
 pub struct Truth {
@@ -28,6 +28,46 @@ fn eigen(a: &DMatrix<f64>) -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// Unit-step response at `t` s of δ̈ = ω_n²(1 − δ) − 2ζω_n δ̇ from rest (Ogata §5-3).
+fn second_order_step(wn: f64, zeta: f64, t: f64) -> f64 {
+    if (zeta - 1.0).abs() < 1e-6 {
+        1.0 - (-wn * t).exp() * (1.0 + wn * t)
+    } else if zeta < 1.0 {
+        let wd = wn * (1.0 - zeta * zeta).sqrt();
+        let c = zeta / (1.0 - zeta * zeta).sqrt();
+        1.0 - (-zeta * wn * t).exp() * ((wd * t).cos() + c * (wd * t).sin())
+    } else {
+        let r = (zeta * zeta - 1.0).sqrt();
+        let (s1, s2) = (-wn * (zeta - r), -wn * (zeta + r));
+        1.0 - (s2 * (s1 * t).exp() - s1 * (s2 * t).exp()) / (s2 - s1)
+    }
+}
+
+/// Time in s at which a second-order servo's unit step first reaches 1 − e⁻¹ (63.2 %): its
+/// analytic step response scanned in steps of 10⁻³/ω_n, the crossing refined by bisection.
+pub fn servo_t63_s(wn_rad_s: f64, zeta: f64) -> f64 {
+    let level = 1.0 - (-1.0f64).exp();
+    let y = |t: f64| second_order_step(wn_rad_s, zeta, t);
+    let dt = 1e-3 / wn_rad_s;
+    let mut hi = dt;
+    while y(hi) < level {
+        if hi > 1e4 / wn_rad_s {
+            return f64::NAN;
+        }
+        hi += dt;
+    }
+    let mut lo = hi - dt;
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if y(mid) < level {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
 impl Truth {
     pub fn from_toml(text: &str) -> Option<Truth> {
         Params::from_toml(text, "the log's scenario metadata")
@@ -42,13 +82,40 @@ impl Truth {
         self.vehicle.params.propeller.tau_s
     }
 
-    /// Servo (τ, k) of seed 2.33 for ω_n, ζ: τ = 1/(2ζω_n), k = ω_n/(2ζ).
+    /// Servo (τ, k) of seed 2.33 for ω_n, ζ: τ = 1/(2ζω_n), k = ω_n/(2ζ). A first-order servo
+    /// has no counterpart of this structure: (NaN, NaN) (see [`Truth::fin_time_constant_s`]).
     pub fn servo(&self) -> (f64, f64) {
-        let s = &self.vehicle.params.servo;
-        (
-            1.0 / (2.0 * s.zeta * s.wn_rad_s),
-            s.wn_rad_s / (2.0 * s.zeta),
-        )
+        match self.vehicle.servo_law() {
+            ServoLaw::SecondOrder { wn_rad_s, zeta } => {
+                (1.0 / (2.0 * zeta * wn_rad_s), wn_rad_s / (2.0 * zeta))
+            }
+            ServoLaw::FirstOrder { .. } => (f64::NAN, f64::NAN),
+        }
+    }
+
+    /// Order of the fin servos: 1 or 2.
+    pub fn fin_order(&self) -> u32 {
+        self.vehicle.params.servo.order
+    }
+
+    /// Time in s for the fin servo to reach 63.2 % of a unit step, from the moment it starts to
+    /// respond (without the dead time) and without the rate limit: τ for a first-order servo,
+    /// from ω_n and ζ for a second-order one ([`servo_t63_s`]).
+    pub fn fin_time_constant_s(&self) -> f64 {
+        match self.vehicle.servo_law() {
+            ServoLaw::SecondOrder { wn_rad_s, zeta } => servo_t63_s(wn_rad_s, zeta),
+            ServoLaw::FirstOrder { tau_s } => tau_s,
+        }
+    }
+
+    /// The fins' dead time between a command and the servo's response, s.
+    pub fn fin_delay_s(&self) -> f64 {
+        self.vehicle.fin_delay_s()
+    }
+
+    /// How many propellers: 2 (port, starboard) or 1 (centre line).
+    pub fn propeller_count(&self) -> u32 {
+        self.vehicle.params.propeller.count
     }
 
     fn trim(&self, u0: f64) -> Option<(State, Command)> {
@@ -112,5 +179,61 @@ impl Truth {
             .map(|e| e.0)
             .fold(f64::NEG_INFINITY, f64::max);
         Some((k, -1.0 / slowest))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The 63 % time of the linear servo by a fine RK4 simulation, independently of the
+    /// closed form.
+    fn simulated_t63(wn: f64, zeta: f64) -> f64 {
+        let f = |x: [f64; 2]| [x[1], wn * wn * (1.0 - x[0]) - 2.0 * zeta * wn * x[1]];
+        let h = 1e-5;
+        let (mut x, mut t) = ([0.0, 0.0], 0.0);
+        let level = 1.0 - (-1.0f64).exp();
+        while x[0] < level {
+            let k1 = f(x);
+            let k2 = f([x[0] + 0.5 * h * k1[0], x[1] + 0.5 * h * k1[1]]);
+            let k3 = f([x[0] + 0.5 * h * k2[0], x[1] + 0.5 * h * k2[1]]);
+            let k4 = f([x[0] + h * k3[0], x[1] + h * k3[1]]);
+            for i in 0..2 {
+                x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+            }
+            t += h;
+        }
+        t
+    }
+
+    #[test]
+    fn servo_t63_matches_a_fine_simulation() {
+        // Under-, critically and over-damped; tolerance: one simulation step and a bit.
+        for (wn, zeta) in [(10.0, 0.8), (10.0, 0.3), (5.0, 1.0), (20.0, 2.0)] {
+            let (a, b) = (servo_t63_s(wn, zeta), simulated_t63(wn, zeta));
+            assert!((a - b).abs() < 2e-5, "wn {wn}, zeta {zeta}: {a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn first_order_servo_has_no_seed_2_33_counterpart() {
+        let mut p = Params::nominal();
+        p.servo.order = 1;
+        p.servo.tau_s = Some(0.1);
+        p.servo.wn_rad_s = None;
+        p.servo.zeta = None;
+        p.servo.delay_s = 0.04;
+        let t = Truth::from_toml(&p.to_toml()).unwrap();
+        assert_eq!(t.fin_order(), 1);
+        assert!(t.servo().0.is_nan() && t.servo().1.is_nan());
+        assert_eq!(t.fin_time_constant_s(), 0.1);
+        assert!((t.fin_delay_s() - 0.04).abs() < 1e-12);
+        let n = Truth::from_toml(&Params::nominal().to_toml()).unwrap();
+        assert_eq!(
+            (n.fin_order(), n.propeller_count(), n.fin_delay_s()),
+            (2, 2, 0.0)
+        );
+        let (tau, k) = n.servo();
+        assert!((tau - 1.0 / 16.0).abs() < 1e-12 && (k - 6.25).abs() < 1e-12);
     }
 }

@@ -121,11 +121,8 @@ pub fn run(
     let dt_ctrl = n_ctrl as f64 * h;
     let mut sensors = Sensors::new(cfg.noise.clone(), cfg.seed);
 
-    let mut x = State::zeros();
+    let mut x = v.cruise_state(plan.initial.speed_m_s, plan.initial.rpm);
     x[ix::Z] = plan.initial.depth_m;
-    x[ix::U] = plan.initial.speed_m_s;
-    x[ix::N1] = plan.initial.rpm;
-    x[ix::N2] = plan.initial.rpm;
     x[ix::PSI] = plan.initial.heading_deg * DEG;
 
     let mut step: u64 = 0;
@@ -136,6 +133,8 @@ pub fn run(
         n2_rpm: plan.initial.rpm,
         ..Command::default()
     };
+    // The fins' dead time: what the servos act on lags the commands written to the log.
+    let mut fin_delay = v.fin_delay(&cmd);
     let mut summary = RunSummary::default();
     let mut held_rpm = plan.initial.rpm;
     // The controllers run through the whole plan (no bump at a maneuver change): only their
@@ -327,7 +326,7 @@ pub fn run(
                 cmd = c;
                 sink.record(t, Event::Command(&cmd))?;
             }
-            v.step(&mut x, &cmd);
+            v.step(&mut x, &fin_delay.apply(&cmd));
             step += 1;
             if !Vehicle::is_finite(&x) {
                 return Err(SimError::Diverged {

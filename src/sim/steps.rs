@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::control::{DepthLoop, Feedback, GainSet, HeadingLoop, SpeedLoop};
-use crate::vehicle::dynamics::{ix, trim_rpm, State};
+use crate::vehicle::dynamics::{ix, trim_rpm, FinDelay, State};
 use crate::vehicle::{Command, Vehicle};
 
 /// A plant the controllers can fly.
@@ -237,21 +237,25 @@ pub fn run_step(
     out
 }
 
-/// The truth simulator as a plant, trimmed for straight and level flight at `u0`.
+/// The truth simulator as a plant, trimmed for straight and level flight at `u0`. Its fin
+/// commands pass through the vehicle's dead time, as in a recording.
 pub struct TruthPlant {
     pub vehicle: Vehicle,
     pub x: State,
+    fin_delay: FinDelay,
 }
 
 impl TruthPlant {
     pub fn trimmed(vehicle: Vehicle, u0: f64, depth_m: f64) -> TruthPlant {
         let n0 = trim_rpm(&vehicle, u0).unwrap_or(0.0);
-        let mut x = State::zeros();
-        x[ix::U] = u0;
-        x[ix::N1] = n0;
-        x[ix::N2] = n0;
+        let mut x = vehicle.cruise_state(u0, n0);
         x[ix::Z] = depth_m;
-        TruthPlant { vehicle, x }
+        let fin_delay = vehicle.fin_delay(&Command::default());
+        TruthPlant {
+            vehicle,
+            x,
+            fin_delay,
+        }
     }
 }
 
@@ -270,7 +274,8 @@ impl Plant for TruthPlant {
     fn advance(&mut self, cmd: &Command, dt: f64) {
         let n = (dt / self.vehicle.h).round().max(1.0) as usize;
         for _ in 0..n {
-            self.vehicle.step(&mut self.x, cmd);
+            let applied = self.fin_delay.apply(cmd);
+            self.vehicle.step(&mut self.x, &applied);
         }
     }
 }

@@ -62,6 +62,15 @@ struct FinModel {
     lift_scale: f64,
 }
 
+/// The fin servo law, from `[servo]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ServoLaw {
+    /// δ̈ = ω_n²(δ_ref − δ) − 2ζω_n δ̇ (seed 2.33).
+    SecondOrder { wn_rad_s: f64, zeta: f64 },
+    /// δ̇ = (δ_ref − δ)/τ.
+    FirstOrder { tau_s: f64 },
+}
+
 /// The truth model, ready to integrate.
 #[derive(Debug, Clone)]
 pub struct Vehicle {
@@ -82,6 +91,10 @@ pub struct Vehicle {
     current_ned: Vector3<f64>,
     servo_limit_rad: f64,
     servo_rate_rad_s: f64,
+    servo_law: ServoLaw,
+    /// The fins' dead time in integration steps.
+    delay_steps: usize,
+    single_propeller: bool,
     pub h: f64,
 }
 
@@ -165,6 +178,14 @@ impl Vehicle {
             });
         }
         let d = params.propeller.diameter_m;
+        let s = &params.servo;
+        let servo_law = match (s.order, s.tau_s) {
+            (1, Some(tau_s)) => ServoLaw::FirstOrder { tau_s },
+            _ => ServoLaw::SecondOrder {
+                wn_rad_s: s.wn_rad_s.unwrap_or(10.0),
+                zeta: s.zeta.unwrap_or(0.8),
+            },
+        };
         Vehicle {
             m_rb,
             m_a,
@@ -181,6 +202,9 @@ impl Vehicle {
             current_ned: Vector3::from(params.current.ned_m_s),
             servo_limit_rad: params.servo.limit_deg.to_radians(),
             servo_rate_rad_s: params.servo.rate_limit_deg_s.to_radians(),
+            servo_law,
+            delay_steps: (params.servo.delay_s * params.integration.rate_hz).round() as usize,
+            single_propeller: params.propeller.count == 1,
             h: 1.0 / params.integration.rate_hz,
             params,
         }
@@ -189,6 +213,35 @@ impl Vehicle {
     /// The fin-servo position limit, rad.
     pub fn fin_limit_rad(&self) -> f64 {
         self.servo_limit_rad
+    }
+
+    /// The fin servo law.
+    pub fn servo_law(&self) -> ServoLaw {
+        self.servo_law
+    }
+
+    /// The fins' dead time as the delay line realises it: whole integration steps, s.
+    pub fn fin_delay_s(&self) -> f64 {
+        self.delay_steps as f64 * self.h
+    }
+
+    /// A delay line for the fin commands, filled with `initial`'s fin angles: what the servos
+    /// see of a command stream, step by step (see [`FinDelay`]).
+    pub fn fin_delay(&self, initial: &Command) -> FinDelay {
+        FinDelay {
+            slots: vec![(initial.rudder_rad, initial.elevator_rad); self.delay_steps],
+            next: 0,
+        }
+    }
+
+    /// A state at rest at the origin for a vehicle already under way at `speed_m_s` with its
+    /// propellers at `rpm` (a single-propeller vehicle has no thruster 2: n2 = 0).
+    pub fn cruise_state(&self, speed_m_s: f64, rpm: f64) -> State {
+        let mut x = State::zeros();
+        x[ix::U] = speed_m_s;
+        x[ix::N1] = rpm;
+        x[ix::N2] = if self.single_propeller { 0.0 } else { rpm };
+        x
     }
 
     /// A state at rest at the origin, level, with everything at zero.
@@ -295,21 +348,26 @@ impl Vehicle {
         damping[5] += hl.n_uv * ur * vr;
 
         // Propellers at (x_p, ∓y_p, 0): thrust along x, yaw from differential thrust,
-        // counter-rotating torques in roll.
+        // counter-rotating torques in roll. A single propeller sits on the centre line: no yaw
+        // moment, and its torque reaction is not compensated.
         let p = &self.params.propeller;
         let (n1, n2) = (x[ix::N1], x[ix::N2]);
         let t1 = self.thrust_n(n1, ur);
-        let t2 = self.thrust_n(n2, ur);
         let q1 = self.rho_d5 * p.kq0 * (n1 * RPM_TO_RPS).abs() * (n1 * RPM_TO_RPS);
-        let q2 = self.rho_d5 * p.kq0 * (n2 * RPM_TO_RPS).abs() * (n2 * RPM_TO_RPS);
-        let prop = Vector6::new(
-            t1 + t2,
-            0.0,
-            0.0,
-            q1 - q2,
-            0.0,
-            p.y_m * (t1 - t2), // N = −y·T: port (y = −y_p) thrust turns the nose to starboard
-        );
+        let prop = if self.single_propeller {
+            Vector6::new(t1, 0.0, 0.0, q1, 0.0, 0.0)
+        } else {
+            let t2 = self.thrust_n(n2, ur);
+            let q2 = self.rho_d5 * p.kq0 * (n2 * RPM_TO_RPS).abs() * (n2 * RPM_TO_RPS);
+            Vector6::new(
+                t1 + t2,
+                0.0,
+                0.0,
+                q1 - q2,
+                0.0,
+                p.y_m * (t1 - t2), // N = −y·T: port (y = −y_p) thrust turns the nose to starboard
+            )
+        };
 
         let fins = self.fin_forces(&nu_r, x[ix::DR], x[ix::DE]);
 
@@ -329,17 +387,23 @@ impl Vehicle {
         let theta_dot = cf * nu[4] - sf * nu[5];
         let psi_dot = (sf * nu[4] + cf * nu[5]) / ct;
 
-        // Actuators: propellers first order, fins second order (seed 2.32–2.33) with limits.
-        let max_rpm = p.max_rpm;
+        // Actuators: propellers first order, fins second (seed 2.32–2.33) or first order, with
+        // limits. A single-propeller vehicle has no thruster 2: n2 stays at (decays to) 0.
+        let (min_rpm, max_rpm) = (p.min_rpm(), p.max_rpm);
         let sat = |n: f64| {
             if p.saturation {
-                n.clamp(-max_rpm, max_rpm)
+                n.clamp(min_rpm, max_rpm)
             } else {
                 n
             }
         };
         let n1_dot = (sat(cmd.n1_rpm) - n1) / p.tau_s;
-        let n2_dot = (sat(cmd.n2_rpm) - n2) / p.tau_s;
+        let n2_ref = if self.single_propeller {
+            0.0
+        } else {
+            sat(cmd.n2_rpm)
+        };
+        let n2_dot = (n2_ref - n2) / p.tau_s;
         let (dr_dot, dr_ddot) = self.servo(x[ix::DR], x[ix::DR_DOT], cmd.rudder_rad);
         let (de_dot, de_ddot) = self.servo(x[ix::DE], x[ix::DE_DOT], cmd.elevator_rad);
 
@@ -360,22 +424,34 @@ impl Vehicle {
         dx
     }
 
-    /// Second-order fin servo δ̈ = ω_n²(δ_ref − δ) − 2ζω_n δ̇ with the reference limited to the
-    /// position limit and the rate to the rate limit. Returns (δ̇, δ̈).
-    fn servo(&self, delta: f64, rate: f64, reference: f64) -> (f64, f64) {
-        let s = &self.params.servo;
+    /// The fin reference the servo follows: the command limited to the position limit.
+    fn fin_reference(&self, reference: f64) -> f64 {
         let lim = self.servo_limit_rad;
-        let rate_lim = self.servo_rate_rad_s;
-        let r = if reference.is_finite() {
+        if reference.is_finite() {
             reference.clamp(-lim, lim)
         } else {
             0.0
-        };
-        let mut acc = s.wn_rad_s * s.wn_rad_s * (r - delta) - 2.0 * s.zeta * s.wn_rad_s * rate;
-        if (rate >= rate_lim && acc > 0.0) || (rate <= -rate_lim && acc < 0.0) {
-            acc = 0.0;
         }
-        (rate.clamp(-rate_lim, rate_lim), acc)
+    }
+
+    /// Fin servo with the reference limited to the position limit and the rate to the rate
+    /// limit. Second order: δ̈ = ω_n²(δ_ref − δ) − 2ζω_n δ̇; first order: δ̇ = (δ_ref − δ)/τ, its
+    /// rate state then only follows δ̇ (set in [`Vehicle::step`]). Returns (δ̇, δ̈).
+    fn servo(&self, delta: f64, rate: f64, reference: f64) -> (f64, f64) {
+        let rate_lim = self.servo_rate_rad_s;
+        let r = self.fin_reference(reference);
+        match self.servo_law {
+            ServoLaw::SecondOrder { wn_rad_s, zeta } => {
+                let mut acc = wn_rad_s * wn_rad_s * (r - delta) - 2.0 * zeta * wn_rad_s * rate;
+                if (rate >= rate_lim && acc > 0.0) || (rate <= -rate_lim && acc < 0.0) {
+                    acc = 0.0;
+                }
+                (rate.clamp(-rate_lim, rate_lim), acc)
+            }
+            ServoLaw::FirstOrder { tau_s } => {
+                (((r - delta) / tau_s).clamp(-rate_lim, rate_lim), 0.0)
+            }
+        }
     }
 
     /// One fixed step of classic RK4, then the actuator limits are enforced on the state.
@@ -388,7 +464,13 @@ impl Vehicle {
         *x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
         let lim = self.servo_limit_rad;
         let rate = self.servo_rate_rad_s;
-        for (pos, vel) in [(ix::DR, ix::DR_DOT), (ix::DE, ix::DE_DOT)] {
+        for (pos, vel, reference) in [
+            (ix::DR, ix::DR_DOT, cmd.rudder_rad),
+            (ix::DE, ix::DE_DOT, cmd.elevator_rad),
+        ] {
+            if let ServoLaw::FirstOrder { tau_s } = self.servo_law {
+                x[vel] = (self.fin_reference(reference) - x[pos]) / tau_s;
+            }
             x[vel] = x[vel].clamp(-rate, rate);
             if x[pos].abs() > lim {
                 x[pos] = x[pos].clamp(-lim, lim);
@@ -404,6 +486,34 @@ impl Vehicle {
     /// Whether the state is physically meaningful (finite).
     pub fn is_finite(x: &State) -> bool {
         x.iter().all(|v| v.is_finite())
+    }
+}
+
+/// The fin servos' dead time (`servo.delay_s`): a delay line on the fin commands, one slot per
+/// integration step. Whoever steps the truth model passes each step's command through it (the
+/// recording's run loop and the closed-loop [`TruthPlant`](crate::sim::steps::TruthPlant)), so
+/// every use of the truth sees the same delay. The propeller commands pass undelayed.
+#[derive(Debug, Clone)]
+pub struct FinDelay {
+    slots: Vec<(f64, f64)>,
+    next: usize,
+}
+
+impl FinDelay {
+    /// The command the actuators act on at this integration step: the propellers as commanded,
+    /// the fins as commanded `delay_s` ago. Call once per integration step.
+    pub fn apply(&mut self, cmd: &Command) -> Command {
+        if self.slots.is_empty() {
+            return *cmd;
+        }
+        let (rudder_rad, elevator_rad) = self.slots[self.next];
+        self.slots[self.next] = (cmd.rudder_rad, cmd.elevator_rad);
+        self.next = (self.next + 1) % self.slots.len();
+        Command {
+            rudder_rad,
+            elevator_rad,
+            ..*cmd
+        }
     }
 }
 
@@ -539,6 +649,105 @@ mod tests {
         assert!((wrap_angle(3.0 * pi / 2.0) + pi / 2.0).abs() < 1e-12);
         assert!((wrap_angle(-pi) - pi).abs() < 1e-12);
         assert!((wrap_angle(0.1) - 0.1).abs() < 1e-15);
+    }
+
+    #[test]
+    fn a_single_propeller_gives_no_yaw_and_an_uncompensated_roll_torque() {
+        let mut p = Params::nominal();
+        p.propeller.count = 1;
+        let v = Vehicle::new(p);
+        let mut x = v.cruise_state(0.0, 800.0);
+        assert_eq!(x[ix::N2], 0.0);
+        // Whatever thruster 2 is told, it does not exist.
+        let cmd = Command {
+            n1_rpm: 800.0,
+            n2_rpm: -800.0,
+            ..Command::default()
+        };
+        let d = v.derivative(&x, &cmd);
+        // m − X_u̇ and I_x − K_ṗ of the nominal set; the z_G couplings of M_RB (m z_G = 30 kg m
+        // against 630 kg and 85 kg m²) change the accelerations at rest by a few per cent.
+        let (m, ix_) = (600.0 + 30.0, 70.0 + 15.0);
+        let u_dot = v.thrust_n(800.0, 0.0) / m;
+        assert!(
+            (d[ix::U] - u_dot).abs() < 0.05 * u_dot,
+            "{} vs {u_dot}",
+            d[ix::U]
+        );
+        assert_eq!(d[ix::R], 0.0);
+        assert_eq!(d[ix::N2], 0.0);
+        let q = v.rho_d5 * 0.006 * (800.0f64 / 60.0).powi(2);
+        // Roll: the torque over I_x − K_ṗ (the z_G coupling of M_RB is small at rest).
+        assert!((d[ix::P] - q / ix_).abs() < 0.05 * q / ix_, "{}", d[ix::P]);
+        x[ix::N2] = 100.0;
+        assert!(v.derivative(&x, &cmd)[ix::N2] < 0.0, "n2 decays to 0");
+    }
+
+    #[test]
+    fn first_order_servo_follows_its_time_constant_under_the_limits() {
+        let mut p = Params::nominal();
+        p.servo.order = 1;
+        p.servo.tau_s = Some(0.1);
+        p.servo.wn_rad_s = None;
+        p.servo.zeta = None;
+        let v = Vehicle::new(p);
+        let mut x = Vehicle::rest_state();
+        // A 2° step stays below the 30°/s rate limit (2°/0.1 s = 20°/s): δ = 2°(1 − e^(−t/τ)).
+        let cmd = Command {
+            elevator_rad: 2.0f64.to_radians(),
+            ..Command::default()
+        };
+        for _ in 0..20 {
+            v.step(&mut x, &cmd);
+        }
+        let expected = 2.0f64.to_radians() * (1.0 - (-1.0f64).exp());
+        assert!(
+            (x[ix::DE] - expected).abs() < 1e-6,
+            "{} vs {expected}",
+            x[ix::DE]
+        );
+        assert!((x[ix::DE_DOT] - (2.0f64.to_radians() - x[ix::DE]) / 0.1).abs() < 1e-12);
+        // A 40° command: rate-limited to 30°/s and held at the 20° limit.
+        let cmd = Command {
+            rudder_rad: 40.0f64.to_radians(),
+            ..Command::default()
+        };
+        let mut x = Vehicle::rest_state();
+        for _ in 0..20 {
+            v.step(&mut x, &cmd);
+        }
+        assert!(
+            (x[ix::DR] - 3.0f64.to_radians()).abs() < 1e-9,
+            "{}",
+            x[ix::DR]
+        );
+        for _ in 0..400 {
+            v.step(&mut x, &cmd);
+        }
+        assert!((x[ix::DR] - 20.0f64.to_radians()).abs() < 1e-6);
+    }
+
+    #[test]
+    fn fin_delay_passes_fins_late_and_propellers_at_once() {
+        let mut p = Params::nominal();
+        p.servo.delay_s = 0.04;
+        let v = Vehicle::new(p);
+        assert!((v.fin_delay_s() - 0.04).abs() < 1e-12);
+        let mut d = v.fin_delay(&Command::default());
+        let cmd = Command {
+            n1_rpm: 500.0,
+            n2_rpm: 400.0,
+            rudder_rad: 0.1,
+            elevator_rad: -0.2,
+        };
+        for k in 0..8 {
+            let out = d.apply(&cmd);
+            assert_eq!((out.n1_rpm, out.n2_rpm), (500.0, 400.0));
+            assert_eq!((out.rudder_rad, out.elevator_rad), (0.0, 0.0), "step {k}");
+        }
+        assert_eq!(d.apply(&cmd), cmd, "8 steps of 5 ms later");
+        let mut none = Vehicle::new(Params::nominal()).fin_delay(&Command::default());
+        assert_eq!(none.apply(&cmd), cmd);
     }
 
     #[test]

@@ -83,6 +83,10 @@ pub struct HullLift {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Propeller {
+    /// How many propellers: 2 (LoLo: port and starboard at y = ∓y_m, counter-rotating) or 1
+    /// (one on the centre line: no differential-thrust yaw, its torque uncompensated).
+    #[serde(default = "two")]
+    pub count: u32,
     pub diameter_m: f64,
     pub kt0: f64,
     pub j0: f64,
@@ -92,14 +96,42 @@ pub struct Propeller {
     pub y_m: f64,
     pub tau_s: f64,
     pub max_rpm: f64,
+    /// Whether the propellers run backwards too (commands limited to ±max_rpm, else to [0, max_rpm]).
+    #[serde(default = "yes")]
+    pub reversible: bool,
     pub saturation: bool,
 }
 
+impl Propeller {
+    /// The lowest RPM the propellers can be commanded to: −max_rpm, or 0 if not reversible.
+    pub fn min_rpm(&self) -> f64 {
+        if self.reversible {
+            -self.max_rpm
+        } else {
+            0.0
+        }
+    }
+}
+
+/// The fin servos: second order (seed 2.33, `wn_rad_s` and `zeta`) or first order (`tau_s`),
+/// either with a dead time `delay_s` on the commands, a rate and a position limit.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Servo {
-    pub wn_rad_s: f64,
-    pub zeta: f64,
+    /// 2: δ̈ = ω_n²(δ_ref − δ) − 2ζω_n δ̇; 1: δ̇ = (δ_ref − δ)/τ.
+    #[serde(default = "two")]
+    pub order: u32,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wn_rad_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub zeta: Option<f64>,
+    /// Time constant of a first-order servo, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tau_s: Option<f64>,
+    /// Dead time between a fin command and the servo's response, s (a whole number of
+    /// integration steps).
+    #[serde(default)]
+    pub delay_s: f64,
     pub rate_limit_deg_s: f64,
     pub limit_deg: f64,
 }
@@ -140,6 +172,14 @@ pub struct Fin {
 
 fn one() -> f64 {
     1.0
+}
+
+fn two() -> u32 {
+    2
+}
+
+fn yes() -> bool {
+    true
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -261,14 +301,10 @@ impl Params {
         if !(p.j0 > 0.0) || !finite(&[p.kt0, p.kq0, p.wake_fraction, p.x_m, p.y_m]) {
             return bad("propeller", "j0 must be positive and all values finite");
         }
-        let s = &self.servo;
-        if !(s.wn_rad_s > 0.0 && s.wn_rad_s < 1000.0 && s.zeta > 0.0 && s.zeta < 10.0) {
-            return bad("servo", "wn_rad_s must be in (0, 1000) and zeta in (0, 10)");
-        }
-        if !(s.rate_limit_deg_s > 0.0 && s.limit_deg > 0.0 && s.limit_deg <= 90.0) {
+        if !(p.count == 1 || p.count == 2) {
             return bad(
-                "servo",
-                "rate_limit_deg_s must be positive, limit_deg in (0, 90]",
+                "propeller.count",
+                "must be 1 (centre line) or 2 (port and starboard)",
             );
         }
         for (i, f) in self.fins.iter().enumerate() {
@@ -294,6 +330,69 @@ impl Params {
         let r = self.integration.rate_hz;
         if !(20.0..=10_000.0).contains(&r) {
             return bad("integration.rate_hz", "must be between 20 and 10000 Hz");
+        }
+        self.validate_servo(origin)
+    }
+
+    fn validate_servo(&self, origin: &str) -> Result<(), VehicleError> {
+        let bad = |key: &str, why: String| {
+            Err(VehicleError::Invalid {
+                origin: origin.to_string(),
+                key: format!("servo.{key}"),
+                why,
+            })
+        };
+        let s = &self.servo;
+        match s.order {
+            2 => {
+                if !s.wn_rad_s.is_some_and(|w| w > 0.0 && w < 1000.0) {
+                    return bad(
+                        "wn_rad_s",
+                        "a second-order servo needs it in (0, 1000) rad/s".into(),
+                    );
+                }
+                if !s.zeta.is_some_and(|z| z > 0.0 && z < 10.0) {
+                    return bad("zeta", "a second-order servo needs it in (0, 10)".into());
+                }
+                if s.tau_s.is_some() {
+                    return bad("tau_s", "is for a first-order servo (order = 1); a second-order one has wn_rad_s and zeta".into());
+                }
+            }
+            1 => {
+                if !s.tau_s.is_some_and(|t| t > 0.0 && t < 10.0) {
+                    return bad("tau_s", "a first-order servo needs it in (0, 10) s".into());
+                }
+                for (k, v) in [("wn_rad_s", s.wn_rad_s), ("zeta", s.zeta)] {
+                    if v.is_some() {
+                        return bad(
+                            k,
+                            "is for a second-order servo (order = 2); a first-order one has tau_s"
+                                .into(),
+                        );
+                    }
+                }
+            }
+            _ => return bad("order", "must be 1 or 2".into()),
+        }
+        let steps = s.delay_s * self.integration.rate_hz;
+        if !(s.delay_s.is_finite() && (0.0..=1.0).contains(&s.delay_s)) {
+            return bad("delay_s", "must be between 0 and 1 s".into());
+        }
+        if (steps - steps.round()).abs() > 1e-6 {
+            return bad(
+                "delay_s",
+                format!(
+                    "must be a whole number of integration steps ({:.4} s at {} Hz)",
+                    1.0 / self.integration.rate_hz,
+                    self.integration.rate_hz
+                ),
+            );
+        }
+        if !(s.rate_limit_deg_s > 0.0 && s.limit_deg > 0.0 && s.limit_deg <= 90.0) {
+            return bad(
+                "rate_limit_deg_s",
+                "rate_limit_deg_s must be positive, limit_deg in (0, 90]".into(),
+            );
         }
         Ok(())
     }
@@ -333,5 +432,50 @@ mod tests {
         let text = NOMINAL_TOML.replace("mass_kg = 600.0", "mass_kg = -5.0");
         let err = Params::from_toml(&text, "x.toml").unwrap_err().to_string();
         assert!(err.contains("rigid_body.mass_kg"), "{err}");
+    }
+
+    #[test]
+    fn servo_keys_are_checked_against_the_order() {
+        let first = NOMINAL_TOML.replace("order = 2", "order = 1\ntau_s = 0.1");
+        let err = Params::from_toml(&first, "x.toml").unwrap_err().to_string();
+        assert!(
+            err.contains("servo.wn_rad_s") && err.contains("order = 2"),
+            "{err}"
+        );
+        let no_tau = NOMINAL_TOML
+            .replace("order = 2", "order = 1")
+            .replace("wn_rad_s = 10.0", "")
+            .replace("zeta = 0.8", "");
+        let err = Params::from_toml(&no_tau, "x.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("servo.tau_s"), "{err}");
+        let ok = no_tau
+            .replace("order = 1", "order = 1\ntau_s = 0.1")
+            .replace("delay_s = 0.0 ", "delay_s = 0.04 ");
+        let p = Params::from_toml(&ok, "x.toml").unwrap();
+        assert_eq!(
+            (p.servo.order, p.servo.tau_s, p.servo.delay_s),
+            (1, Some(0.1), 0.04)
+        );
+        assert_eq!(Params::from_toml(&p.to_toml(), "round trip").unwrap(), p);
+        let odd = ok.replace("delay_s = 0.04", "delay_s = 0.0421");
+        let err = Params::from_toml(&odd, "x.toml").unwrap_err().to_string();
+        assert!(
+            err.contains("servo.delay_s") && err.contains("integration steps"),
+            "{err}"
+        );
+        let three = NOMINAL_TOML.replace("order = 2", "order = 3");
+        let err = Params::from_toml(&three, "x.toml").unwrap_err().to_string();
+        assert!(err.contains("servo.order"), "{err}");
+    }
+
+    #[test]
+    fn propeller_count_defaults_to_two_and_is_checked() {
+        assert_eq!(Params::nominal().propeller.count, 2);
+        assert!(Params::nominal().propeller.reversible);
+        let three = NOMINAL_TOML.replace("count = 2", "count = 3");
+        let err = Params::from_toml(&three, "x.toml").unwrap_err().to_string();
+        assert!(err.contains("propeller.count"), "{err}");
     }
 }
