@@ -63,6 +63,19 @@ pub const TOPICS: &[(&str, &str)] = &[
     (topics::MANEUVER, "lolo_id_msgs/msg/Maneuver"),
 ];
 
+/// The topics a simulator log of this vehicle holds: [`TOPICS`], less those of a thruster it
+/// does not have (a single-propeller vehicle has no thruster 2, as on the real vehicle).
+pub fn topics_for(params: &Params) -> Vec<(&'static str, &'static str)> {
+    TOPICS
+        .iter()
+        .filter(|(t, _)| {
+            params.propeller.count >= 2
+                || !matches!(*t, topics::THRUSTER2_CMD | topics::THRUSTER2_FB)
+        })
+        .copied()
+        .collect()
+}
+
 /// Quaternion (x, y, z, w) of the zyx Euler angles φ θ ψ (Fossen 2011 eq. 2.XX, body → NED).
 pub fn quaternion_from_euler(phi: f64, theta: f64, psi: f64) -> [f64; 4] {
     let (sr, cr) = (0.5 * phi).sin_cos();
@@ -153,7 +166,8 @@ pub struct WriteSummary {
 /// destination never holds half a log.
 pub struct LogWriter {
     writer: Writer<BufWriter<File>>,
-    channels: Vec<u16>,
+    /// The channel of each of [`TOPICS`], None for a topic this vehicle does not publish.
+    channels: Vec<Option<u16>>,
     sequences: Vec<u32>,
     counts: Vec<u64>,
     partial: PathBuf,
@@ -205,7 +219,12 @@ impl LogWriter {
             .map_err(|e| mcap_err(path, e))?;
         let mut schema_ids: BTreeMap<&str, u16> = BTreeMap::new();
         let mut channels = Vec::with_capacity(TOPICS.len());
+        let present = topics_for(params);
         for (topic, ty) in TOPICS {
+            if !present.iter().any(|(t, _)| t == topic) {
+                channels.push(None);
+                continue;
+            }
             let sid = match schema_ids.get(ty) {
                 Some(id) => *id,
                 None => {
@@ -225,7 +244,7 @@ impl LogWriter {
             let cid = writer
                 .add_channel(sid, topic, "cdr", &meta)
                 .map_err(|e| mcap_err(path, e))?;
-            channels.push(cid);
+            channels.push(Some(cid));
         }
         let deg2 = |s: f64| (s.to_radians()).powi(2);
         let a = deg2(noise.attitude_sigma_deg);
@@ -248,8 +267,11 @@ impl LogWriter {
     }
 
     fn put(&mut self, topic_index: usize, t_ns: u64, data: &[u8]) -> Result<(), LogError> {
+        let Some(channel_id) = self.channels[topic_index] else {
+            return Ok(());
+        };
         let header = MessageHeader {
-            channel_id: self.channels[topic_index],
+            channel_id,
             sequence: self.sequences[topic_index],
             log_time: t_ns,
             publish_time: t_ns,
@@ -379,7 +401,9 @@ impl LogWriter {
         let messages = TOPICS
             .iter()
             .zip(&self.counts)
-            .map(|((t, _), c)| (t.to_string(), *c))
+            .zip(&self.channels)
+            .filter(|(_, ch)| ch.is_some())
+            .map(|(((t, _), c), _)| (t.to_string(), *c))
             .collect();
         Ok(WriteSummary {
             path: self.path.clone(),
