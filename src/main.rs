@@ -33,7 +33,7 @@ enum Command {
         /// Output log
         #[arg(short, long, default_value = "logs/run.mcap")]
         output: PathBuf,
-        /// Scenario: nominal, case1-mass, case2-mass-nosat, case3-elevator, case4-rudder, or a TOML file
+        /// Scenario: nominal, case1-mass, case2-mass-nosat, case3-elevator, case4-rudder, one-propeller, first-order-fins, half-scale, slow-heavy, or a TOML file
         #[arg(long, default_value = "nominal")]
         scenario: String,
         /// Maneuver plan: autotune, quick, long, or a TOML file
@@ -686,11 +686,12 @@ fn cmd_record(opts: &RecordOptions) -> anyhow::Result<ExitCode> {
     let w = &summary.written;
     let total_msgs: u64 = w.messages.values().sum();
     println!(
-        "wrote {} ({:.2} MB): scenario {}, plan {}, seed {}",
+        "wrote {} ({:.2} MB): scenario {}, plan {}, gains {}, seed {}",
         w.path.display(),
         w.bytes as f64 / 1e6,
         summary.scenario,
         summary.plan,
+        summary.gains,
         opts.seed
     );
     println!(

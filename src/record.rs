@@ -2,15 +2,15 @@
 //! ROS 2 MCAP log with its provenance.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use crate::control::GainSet;
 use crate::log::lolo::{LogWriter, WriteSummary, FRAME_CONVENTION};
-use crate::sim::{self, Plan, RunSummary, SimConfig};
+use crate::sim::{self, ManeuverKind, Plan, RunSummary, SimConfig};
 use crate::vehicle::sensors::NoiseConfig;
-use crate::vehicle::{Scenario, Vehicle};
+use crate::vehicle::{Params, Scenario, Vehicle};
 
 /// What `lolo-id record` is asked to do.
 #[derive(Debug, Clone)]
@@ -45,27 +45,16 @@ pub struct RecordSummary {
     pub wall_s: f64,
     pub scenario: String,
     pub plan: String,
+    /// The name of the gain set the vehicle's controllers ran.
+    pub gains: String,
 }
 
 /// The simulation set up from the options, before anything is written.
 pub fn prepare(opts: &RecordOptions) -> anyhow::Result<(SimConfig, Scenario)> {
     let (scenario, params) = Scenario::resolve(&opts.scenario)?;
-    let plan = Plan::resolve(&opts.plan)?;
+    let plan = plan_for(&opts.plan, &scenario, &params)?;
     let (_, noise) = NoiseConfig::resolve(&opts.noise)?;
-    let gains = match &opts.gains {
-        Some(p) => {
-            let (g, missing) = GainSet::load(p)?;
-            if !missing.is_empty() {
-                eprintln!(
-                    "note: {} has no {} gains: the nominal ones are used for them",
-                    p.display(),
-                    missing.join(", ")
-                );
-            }
-            g
-        }
-        None => GainSet::nominal(),
-    };
+    let gains = gains_for(opts.gains.as_deref(), &scenario)?;
     let cfg = SimConfig {
         vehicle: Vehicle::new(params),
         plan,
@@ -76,6 +65,70 @@ pub fn prepare(opts: &RecordOptions) -> anyhow::Result<(SimConfig, Scenario)> {
         truth_rate_hz: 10.0,
     };
     Ok((cfg, scenario))
+}
+
+/// The plan as this vehicle flies it: a built-in plan adapted as the scenario says (RPM
+/// levels, maneuvers it cannot fly), a plan file as written.
+fn plan_for(name: &str, scenario: &Scenario, params: &Params) -> anyhow::Result<Plan> {
+    let plan = Plan::resolve(name)?;
+    let plan = match &scenario.plan {
+        Some(change) if Plan::is_builtin(name) => plan.adapted(
+            change.rpm_scale,
+            change.fin_scale,
+            &change.skip,
+            &format!("scenario {}", scenario.name),
+        )?,
+        _ => plan,
+    };
+    let differential = plan
+        .maneuvers
+        .iter()
+        .any(|m| m.kind == ManeuverKind::Differential);
+    if params.propeller.count == 1 && differential {
+        eprintln!(
+            "note: scenario {} has one propeller: the plan's differential-drive maneuvers excite no yaw",
+            scenario.name
+        );
+    }
+    Ok(plan)
+}
+
+/// The gains the vehicle's controllers run: `--gains`, else the scenario's own set, else the
+/// nominal one; loops a file lacks are taken from the nominal set.
+fn gains_for(file: Option<&Path>, scenario: &Scenario) -> anyhow::Result<GainSet> {
+    let (g, missing, origin) = match file {
+        Some(p) => {
+            let (g, missing) = GainSet::load(p)?;
+            (g, missing, p.display().to_string())
+        }
+        None => match scenario.gains_toml()? {
+            Some((origin, text)) => {
+                let (g, missing) = GainSet::from_toml_over(&text, &origin, &GainSet::nominal())?;
+                (g, missing, origin)
+            }
+            None => return Ok(GainSet::nominal()),
+        },
+    };
+    if !missing.is_empty() {
+        eprintln!(
+            "note: {origin} has no {} gains: the nominal ones are used for them",
+            missing.join(", ")
+        );
+    }
+    Ok(g)
+}
+
+/// The vehicle's declared limits (the `limits` metadata record): what a vehicle team knows of
+/// its own vehicle, so that a log carries them.
+pub fn limits(params: &Params) -> BTreeMap<String, String> {
+    let p = &params.propeller;
+    map(&[
+        ("max_rpm", p.max_rpm.to_string()),
+        ("min_rpm", p.min_rpm().to_string()),
+        ("fin_limit_deg", params.servo.limit_deg.to_string()),
+        ("fin_rate_deg_s", params.servo.rate_limit_deg_s.to_string()),
+        ("propellers", p.count.to_string()),
+    ])
 }
 
 fn map(pairs: &[(&str, String)]) -> BTreeMap<String, String> {
@@ -127,6 +180,7 @@ pub fn record(
                 ("parameters_toml", cfg.vehicle.params.to_toml()),
             ]),
         ),
+        ("limits".to_string(), limits(&cfg.vehicle.params)),
         (
             "plan".to_string(),
             map(&[
@@ -155,6 +209,7 @@ pub fn record(
         written,
         wall_s: started.elapsed().as_secs_f64(),
         scenario: scenario.name,
+        gains: cfg.gains.name.clone(),
         plan: cfg.plan.name,
     })
 }

@@ -143,6 +143,65 @@ impl Plan {
         toml::to_string(self).unwrap_or_default()
     }
 
+    /// Whether `name` is one of the built-in plans (written for LoLo: two propellers, ±1000 RPM).
+    pub fn is_builtin(name: &str) -> bool {
+        BUILTIN.iter().any(|(n, _)| *n == name)
+    }
+
+    /// The plan for a vehicle of other RPM range, other fin authority or fewer inputs: every
+    /// RPM level (initial, held, and the speed and differential excitations) times `rpm_scale`,
+    /// the pitch and yaw excitations' fin angles times `fin_scale`, and the maneuvers of the
+    /// kinds in `skip` left out. The description says what was changed.
+    pub fn adapted(
+        &self,
+        rpm_scale: f64,
+        fin_scale: f64,
+        skip: &[ManeuverKind],
+        why: &str,
+    ) -> Result<Plan, SimError> {
+        let mut p = self.clone();
+        let mut changes = Vec::new();
+        if fin_scale != 1.0 {
+            for m in p.maneuvers.iter_mut() {
+                if matches!(m.kind, ManeuverKind::Pitch | ManeuverKind::Yaw) {
+                    if let Some(e) = m.excitation.as_mut() {
+                        e.scale(fin_scale);
+                        m.name = format!("{} ×{fin_scale}", m.name);
+                    }
+                }
+            }
+            changes.push(format!("fin excitation ×{fin_scale}"));
+        }
+        if rpm_scale != 1.0 {
+            p.initial.rpm *= rpm_scale;
+            for m in p.maneuvers.iter_mut() {
+                m.rpm = m.rpm.map(|r| r * rpm_scale);
+                if matches!(m.kind, ManeuverKind::Speed | ManeuverKind::Differential) {
+                    if let Some(e) = m.excitation.as_mut() {
+                        e.scale(rpm_scale);
+                    }
+                    m.name = m.name.replace(" RPM", &format!(" RPM ×{rpm_scale}"));
+                }
+            }
+            changes.push(format!("RPM levels ×{rpm_scale}"));
+        }
+        if !skip.is_empty() {
+            let before = p.maneuvers.len();
+            p.maneuvers.retain(|m| !skip.contains(&m.kind));
+            let kinds: Vec<&str> = skip.iter().map(|k| k.as_str()).collect();
+            changes.push(format!(
+                "{} {} maneuver(s) left out",
+                before - p.maneuvers.len(),
+                kinds.join("/")
+            ));
+        }
+        if !changes.is_empty() {
+            p.description = format!("{} ({} {why})", p.description, changes.join(", "));
+        }
+        p.validate(&format!("plan {} for {why}", p.name))?;
+        Ok(p)
+    }
+
     /// Total simulated time, s.
     pub fn duration_s(&self) -> f64 {
         self.maneuvers

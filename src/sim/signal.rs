@@ -70,6 +70,22 @@ impl Excitation {
         Ok(())
     }
 
+    /// Scales every level of the signal by `k`.
+    pub fn scale(&mut self, k: f64) {
+        match self {
+            Excitation::Rts { lo, hi, offset, .. } | Excitation::Binary { lo, hi, offset, .. } => {
+                *lo *= k;
+                *hi *= k;
+                *offset *= k;
+            }
+            Excitation::Step { lo, hi, .. } => {
+                *lo *= k;
+                *hi *= k;
+            }
+            Excitation::Constant { value } => *value *= k,
+        }
+    }
+
     /// The largest |value| the signal can take.
     pub fn max_abs(&self) -> f64 {
         match self {

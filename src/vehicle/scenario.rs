@@ -1,10 +1,11 @@
 //! Scenarios: changes of the vehicle applied to a parameter set (METHOD.md §8, VEHICLE.md §2).
 
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use super::params::{FinActuator, Params};
 use super::VehicleError;
+use crate::sim::ManeuverKind;
 
 /// The scenarios shipped with lolo-id: (name, TOML).
 pub const BUILTIN: &[(&str, &str)] = &[
@@ -19,6 +20,32 @@ pub const BUILTIN: &[(&str, &str)] = &[
         include_str!("scenarios/case3-elevator.toml"),
     ),
     ("case4-rudder", include_str!("scenarios/case4-rudder.toml")),
+    (
+        "one-propeller",
+        include_str!("scenarios/one-propeller.toml"),
+    ),
+    (
+        "first-order-fins",
+        include_str!("scenarios/first-order-fins.toml"),
+    ),
+    ("half-scale", include_str!("scenarios/half-scale.toml")),
+    ("slow-heavy", include_str!("scenarios/slow-heavy.toml")),
+];
+
+/// The files built-in scenarios name (`parameters`, `gains`): (file name, TOML).
+pub const BUILTIN_FILES: &[(&str, &str)] = &[
+    (
+        "half-scale.params.toml",
+        include_str!("scenarios/half-scale.params.toml"),
+    ),
+    (
+        "half-scale.gains.toml",
+        include_str!("scenarios/half-scale.gains.toml"),
+    ),
+    (
+        "slow-heavy.gains.toml",
+        include_str!("scenarios/slow-heavy.gains.toml"),
+    ),
 ];
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -30,6 +57,9 @@ pub struct Scenario {
     /// A parameter file to start from instead of the nominal set (relative to the scenario file).
     #[serde(default)]
     pub parameters: Option<String>,
+    /// Scale factors of the mass properties and fins (a bigger or smaller hull).
+    #[serde(default)]
+    pub scale: Option<Scale>,
     #[serde(default)]
     pub payload: Option<Payload>,
     #[serde(default = "one")]
@@ -45,6 +75,99 @@ pub struct Scenario {
     /// Replaces the current, NED m/s.
     #[serde(default)]
     pub current_ned_m_s: Option<[f64; 3]>,
+    /// Replaces propeller keys (how many, their size, whether they reverse).
+    #[serde(default)]
+    pub propeller: Option<PropellerChange>,
+    /// Replaces fin-servo keys (order, time constants, dead time).
+    #[serde(default)]
+    pub servo: Option<ServoChange>,
+    /// The gain set this vehicle's own controllers run when it is recorded, instead of the
+    /// nominal LoLo set (a gains TOML, relative to the scenario file); `--gains` overrides it.
+    #[serde(default)]
+    pub gains: Option<String>,
+    /// How this vehicle flies the built-in plans (written for LoLo: two propellers, ±1000 RPM).
+    #[serde(default)]
+    pub plan: Option<PlanChange>,
+    /// Where the scenario came from, to find the files it names.
+    #[serde(skip)]
+    source: Source,
+}
+
+/// Where a scenario was read from.
+#[derive(Debug, Clone, PartialEq, Default)]
+enum Source {
+    /// Built in: the files it names are [`BUILTIN_FILES`].
+    #[default]
+    Builtin,
+    /// A file: the files it names are relative to its folder.
+    Folder(PathBuf),
+}
+
+/// Factors on the nominal mass properties and fins; neutral buoyancy and trim are kept
+/// (B = W + the unchanged offset, CG and CB where they were).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scale {
+    /// On m.
+    #[serde(default = "one")]
+    pub mass: f64,
+    /// On I_x, I_y, I_z.
+    #[serde(default = "one")]
+    pub inertia: f64,
+    /// On all six added-mass coefficients.
+    #[serde(default = "one")]
+    pub added_mass: f64,
+    /// On the area of every fin, moved or fixed.
+    #[serde(default = "one")]
+    pub fin_area: f64,
+    /// On the hull's cross-flow damping, linear and quadratic (sway, heave, roll, pitch, yaw;
+    /// not surge), and its lift (Y_uv, Z_uw, M_uw, N_uv).
+    #[serde(default = "one")]
+    pub cross_flow_damping: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PropellerChange {
+    #[serde(default)]
+    pub count: Option<u32>,
+    #[serde(default)]
+    pub diameter_m: Option<f64>,
+    #[serde(default)]
+    pub reversible: Option<bool>,
+}
+
+/// Servo keys to replace. Setting `order` to the other order drops the old order's keys.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServoChange {
+    #[serde(default)]
+    pub order: Option<u32>,
+    #[serde(default)]
+    pub tau_s: Option<f64>,
+    #[serde(default)]
+    pub wn_rad_s: Option<f64>,
+    #[serde(default)]
+    pub zeta: Option<f64>,
+    #[serde(default)]
+    pub delay_s: Option<f64>,
+}
+
+/// How the vehicle flies a built-in plan: its RPM levels scaled (a vehicle whose speed range
+/// needs other RPM), its fin excitation scaled (a vehicle that answers the fins more or less
+/// strongly), maneuvers it cannot fly left out (differential drive without two propellers).
+/// A plan file is flown as written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlanChange {
+    /// On every RPM level of the plan.
+    #[serde(default = "one")]
+    pub rpm_scale: f64,
+    /// On the fin angles of the pitch and yaw excitations.
+    #[serde(default = "one")]
+    pub fin_scale: f64,
+    #[serde(default)]
+    pub skip: Vec<ManeuverKind>,
 }
 
 fn one() -> f64 {
@@ -88,6 +211,32 @@ impl Scenario {
         if !s.buoyancy_offset_n.is_finite() || s.buoyancy_offset_n.abs() > 1e5 {
             return bad("buoyancy_offset_n", "must be finite and below 1e5 N");
         }
+        if let Some(sc) = &s.scale {
+            for (k, v) in [
+                ("scale.mass", sc.mass),
+                ("scale.inertia", sc.inertia),
+                ("scale.added_mass", sc.added_mass),
+                ("scale.fin_area", sc.fin_area),
+                ("scale.cross_flow_damping", sc.cross_flow_damping),
+            ] {
+                if !(v.is_finite() && v > 0.0 && v <= 100.0) {
+                    return bad(k, "must be in (0, 100]");
+                }
+            }
+        }
+        if let Some(pc) = &s.plan {
+            if !(pc.rpm_scale.is_finite() && pc.rpm_scale > 0.0 && pc.rpm_scale <= 100.0) {
+                return bad("plan.rpm_scale", "must be in (0, 100]");
+            }
+            if !(pc.fin_scale.is_finite() && pc.fin_scale > 0.0 && pc.fin_scale <= 10.0) {
+                return bad("plan.fin_scale", "must be in (0, 10]");
+            }
+        }
+        for (k, v) in [("parameters", &s.parameters), ("gains", &s.gains)] {
+            if v.as_ref().is_some_and(|f| f.trim().is_empty()) {
+                return bad(k, "must name a file");
+            }
+        }
         if let Some(p) = &s.payload {
             if !(p.mass_kg.is_finite() && p.mass_kg > -1e4 && p.mass_kg < 1e5) {
                 return bad("payload.mass_kg", "must be between -1e4 and 1e5 kg");
@@ -105,10 +254,23 @@ impl Scenario {
 
     /// A built-in scenario by name, or a scenario file by path.
     pub fn resolve(name_or_path: &str) -> Result<(Scenario, Params), VehicleError> {
+        let (s, origin) = Scenario::load(name_or_path)?;
+        let base = match &s.parameters {
+            Some(file) => {
+                let (file_origin, text) = s.read_file(file, "parameters")?;
+                Params::from_toml(&text, &file_origin)?
+            }
+            None => Params::nominal(),
+        };
+        let p = s.apply(base, &origin)?;
+        Ok((s, p))
+    }
+
+    /// The scenario alone (its files not read), and its origin for errors.
+    pub fn load(name_or_path: &str) -> Result<(Scenario, String), VehicleError> {
         if let Some((_, text)) = BUILTIN.iter().find(|(n, _)| *n == name_or_path) {
-            let s = Scenario::from_toml(text, &format!("scenario {name_or_path}"))?;
-            let p = s.apply(Params::nominal(), name_or_path)?;
-            return Ok((s, p));
+            let origin = format!("scenario {name_or_path}");
+            return Ok((Scenario::from_toml(text, &origin)?, origin));
         }
         let path = Path::new(name_or_path);
         if !path.exists() {
@@ -126,21 +288,56 @@ impl Scenario {
             source: e,
         })?;
         let origin = path.display().to_string();
-        let s = Scenario::from_toml(&text, &origin)?;
-        let base = match &s.parameters {
-            Some(rel) => {
-                let p = path.parent().unwrap_or(Path::new(".")).join(rel);
-                Params::load(&p)?
+        let mut s = Scenario::from_toml(&text, &origin)?;
+        s.source = Source::Folder(path.parent().unwrap_or(Path::new(".")).to_path_buf());
+        Ok((s, origin))
+    }
+
+    /// A file the scenario names under `key`: (its origin for errors, its text). A built-in
+    /// scenario names built-in files; a scenario file names files beside it.
+    pub fn read_file(&self, file: &str, key: &str) -> Result<(String, String), VehicleError> {
+        match &self.source {
+            Source::Builtin => BUILTIN_FILES
+                .iter()
+                .find(|(n, _)| *n == file)
+                .map(|(n, text)| (format!("built-in {n}"), text.to_string()))
+                .ok_or_else(|| VehicleError::Invalid {
+                    origin: format!("scenario {}", self.name),
+                    key: key.to_string(),
+                    why: format!(
+                        "names `{file}`, which is not a built-in file ({})",
+                        BUILTIN_FILES
+                            .iter()
+                            .map(|(n, _)| *n)
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                }),
+            Source::Folder(dir) => {
+                let p = dir.join(file);
+                let text = std::fs::read_to_string(&p).map_err(|e| VehicleError::Io {
+                    path: p.display().to_string(),
+                    source: e,
+                })?;
+                Ok((p.display().to_string(), text))
             }
-            None => Params::nominal(),
-        };
-        let p = s.apply(base, &origin)?;
-        Ok((s, p))
+        }
+    }
+
+    /// The gain set the scenario's vehicle runs, as (origin, TOML text), if it names one.
+    pub fn gains_toml(&self) -> Result<Option<(String, String)>, VehicleError> {
+        self.gains
+            .as_deref()
+            .map(|g| self.read_file(g, "gains"))
+            .transpose()
     }
 
     /// Applies the scenario to a parameter set.
     pub fn apply(&self, mut p: Params, origin: &str) -> Result<Params, VehicleError> {
         p.name = self.name.clone();
+        if let Some(sc) = &self.scale {
+            scale(&mut p, sc);
+        }
         if let Some(pl) = &self.payload {
             let rb = &mut p.rigid_body;
             let m0 = rb.mass_kg;
@@ -185,8 +382,73 @@ impl Scenario {
         if let Some(c) = self.current_ned_m_s {
             p.current.ned_m_s = c;
         }
+        if let Some(pc) = &self.propeller {
+            let pp = &mut p.propeller;
+            pp.count = pc.count.unwrap_or(pp.count);
+            pp.diameter_m = pc.diameter_m.unwrap_or(pp.diameter_m);
+            pp.reversible = pc.reversible.unwrap_or(pp.reversible);
+        }
+        if let Some(sc) = &self.servo {
+            let s = &mut p.servo;
+            if let Some(order) = sc.order.filter(|o| *o != s.order) {
+                s.order = order;
+                s.tau_s = None;
+                s.wn_rad_s = None;
+                s.zeta = None;
+            }
+            s.tau_s = sc.tau_s.or(s.tau_s);
+            s.wn_rad_s = sc.wn_rad_s.or(s.wn_rad_s);
+            s.zeta = sc.zeta.or(s.zeta);
+            s.delay_s = sc.delay_s.unwrap_or(s.delay_s);
+        }
         p.validate(origin)?;
         Ok(p)
+    }
+}
+
+/// A bigger or smaller hull: mass, inertia, added mass and fin areas by their factors. W and B
+/// change together (the offset B − W is kept) and CG, CB stay put, so trim is kept.
+fn scale(p: &mut Params, s: &Scale) {
+    p.rigid_body.mass_kg *= s.mass;
+    for i in p.rigid_body.inertia_kg_m2.iter_mut() {
+        *i *= s.inertia;
+    }
+    let am = &mut p.added_mass;
+    for a in [
+        &mut am.x_udot,
+        &mut am.y_vdot,
+        &mut am.z_wdot,
+        &mut am.k_pdot,
+        &mut am.m_qdot,
+        &mut am.n_rdot,
+    ] {
+        *a *= s.added_mass;
+    }
+    for f in p.fins.iter_mut() {
+        f.area_m2 *= s.fin_area;
+    }
+    let (dl, dq, hl) = (
+        &mut p.damping_linear,
+        &mut p.damping_quadratic,
+        &mut p.hull_lift,
+    );
+    for d in [
+        &mut dl.y_v,
+        &mut dl.z_w,
+        &mut dl.k_p,
+        &mut dl.m_q,
+        &mut dl.n_r,
+        &mut dq.y_vv,
+        &mut dq.z_ww,
+        &mut dq.k_pp,
+        &mut dq.m_qq,
+        &mut dq.n_rr,
+        &mut hl.y_uv,
+        &mut hl.z_uw,
+        &mut hl.m_uw,
+        &mut hl.n_uv,
+    ] {
+        *d *= s.cross_flow_damping;
     }
 }
 
@@ -200,6 +462,160 @@ mod tests {
             let (s, p) = Scenario::resolve(name).unwrap();
             assert_eq!(&s.name, name);
             assert_eq!(&p.name, name);
+        }
+    }
+
+    #[test]
+    fn every_file_a_builtin_names_is_built_in_and_parses() {
+        for (name, _) in BUILTIN {
+            let (s, _) = Scenario::load(name).unwrap();
+            if let Some((origin, text)) = s.gains_toml().unwrap() {
+                crate::control::GainSet::from_toml(&text, &origin).unwrap();
+            }
+        }
+        let s = Scenario::from_toml("name = \"x\"\ngains = \"nope.toml\"\n", "x").unwrap();
+        let err = s.gains_toml().unwrap_err().to_string();
+        assert!(err.contains("gains") && err.contains("nope.toml"), "{err}");
+    }
+
+    #[test]
+    fn half_scale_set_is_the_nominal_one_scaled() {
+        // λ = 1/2 at the same speed: each coefficient by the power of λ its unit carries.
+        let (_, h) = Scenario::resolve("half-scale").unwrap();
+        let n = Params::nominal();
+        let close = |a: f64, b: f64, what: &str| {
+            assert!(
+                (a - b).abs() <= 1e-12 * b.abs().max(1.0),
+                "{what}: {a} vs {b}"
+            )
+        };
+        let (l, l2, l3, l4, l5) = (0.5, 0.25, 0.125, 0.0625, 0.03125);
+        close(h.rigid_body.mass_kg, n.rigid_body.mass_kg * l3, "mass");
+        for i in 0..3 {
+            close(
+                h.rigid_body.inertia_kg_m2[i],
+                n.rigid_body.inertia_kg_m2[i] * l5,
+                "inertia",
+            );
+            close(h.rigid_body.cg_m[i], n.rigid_body.cg_m[i] * l, "cg");
+        }
+        let (ha, na) = (&h.added_mass, &n.added_mass);
+        for (a, b, k) in [
+            (ha.x_udot, na.x_udot, l3),
+            (ha.y_vdot, na.y_vdot, l3),
+            (ha.z_wdot, na.z_wdot, l3),
+            (ha.k_pdot, na.k_pdot, l5),
+            (ha.m_qdot, na.m_qdot, l5),
+            (ha.n_rdot, na.n_rdot, l5),
+        ] {
+            close(a, b * k, "added mass");
+        }
+        let (hl, nl) = (&h.damping_linear, &n.damping_linear);
+        for (a, b, k) in [
+            (hl.x_u, nl.x_u, l2),
+            (hl.y_v, nl.y_v, l2),
+            (hl.z_w, nl.z_w, l2),
+            (hl.k_p, nl.k_p, l4),
+            (hl.m_q, nl.m_q, l4),
+            (hl.n_r, nl.n_r, l4),
+        ] {
+            close(a, b * k, "linear damping");
+        }
+        let (hq, nq) = (&h.damping_quadratic, &n.damping_quadratic);
+        for (a, b, k) in [
+            (hq.x_uu, nq.x_uu, l2),
+            (hq.y_vv, nq.y_vv, l2),
+            (hq.z_ww, nq.z_ww, l2),
+            (hq.k_pp, nq.k_pp, l5),
+            (hq.m_qq, nq.m_qq, l5),
+            (hq.n_rr, nq.n_rr, l5),
+        ] {
+            close(a, b * k, "quadratic damping");
+        }
+        let (hh, nh) = (&h.hull_lift, &n.hull_lift);
+        for (a, b, k) in [
+            (hh.z_uw, nh.z_uw, l2),
+            (hh.y_uv, nh.y_uv, l2),
+            (hh.m_uw, nh.m_uw, l3),
+            (hh.n_uv, nh.n_uv, l3),
+        ] {
+            close(a, b * k, "hull lift");
+        }
+        let (hp, np) = (&h.propeller, &n.propeller);
+        close(hp.diameter_m, np.diameter_m * l, "D");
+        close(hp.max_rpm, np.max_rpm / l, "max RPM");
+        close(hp.tau_s, np.tau_s * l, "tau_n");
+        close(hp.x_m, np.x_m * l, "x_p");
+        close(hp.y_m, np.y_m * l, "y_p");
+        assert_eq!(
+            (hp.kt0, hp.j0, hp.wake_fraction, hp.kq0),
+            (np.kt0, np.j0, np.wake_fraction, np.kq0)
+        );
+        assert_eq!(h.servo, n.servo);
+        assert_eq!(h.fins.len(), n.fins.len());
+        for (hf, nf) in h.fins.iter().zip(&n.fins) {
+            close(hf.area_m2, nf.area_m2 * l2, &nf.name);
+            for i in 0..3 {
+                close(hf.position_m[i], nf.position_m[i] * l, &nf.name);
+            }
+            assert_eq!(
+                (hf.cl_alpha, hf.stall_deg, hf.aspect_ratio, hf.cd0),
+                (nf.cl_alpha, nf.stall_deg, nf.aspect_ratio, nf.cd0)
+            );
+        }
+    }
+
+    #[test]
+    fn slow_heavy_is_twice_as_heavy_half_the_fins_neutral_and_trimmed() {
+        let (_, p) = Scenario::resolve("slow-heavy").unwrap();
+        let n = Params::nominal();
+        assert_eq!(p.rigid_body.mass_kg, 2.0 * n.rigid_body.mass_kg);
+        assert_eq!(
+            p.rigid_body.inertia_kg_m2[1],
+            2.0 * n.rigid_body.inertia_kg_m2[1]
+        );
+        assert_eq!(p.added_mass.n_rdot, 2.0 * n.added_mass.n_rdot);
+        assert_eq!(
+            (p.rigid_body.cg_m, p.rigid_body.cb_m),
+            (n.rigid_body.cg_m, n.rigid_body.cb_m)
+        );
+        assert_eq!(p.rigid_body.buoyancy_offset_n, 0.0);
+        for (f, nf) in p.fins.iter().zip(&n.fins) {
+            assert_eq!(f.area_m2, 0.5 * nf.area_m2);
+        }
+        // Neutral and trimmed: at rest it stays at rest.
+        let v = crate::vehicle::Vehicle::new(p);
+        let mut x = crate::vehicle::Vehicle::rest_state();
+        for _ in 0..1000 {
+            v.step(&mut x, &crate::vehicle::Command::default());
+        }
+        assert!(x.norm() < 1e-9, "drifted to {x}");
+    }
+
+    #[test]
+    fn structural_changes_reach_the_parameters_and_bad_ones_name_their_key() {
+        let (_, p) = Scenario::resolve("one-propeller").unwrap();
+        assert_eq!(p.propeller.count, 1);
+        let (_, p) = Scenario::resolve("first-order-fins").unwrap();
+        assert_eq!(
+            (p.servo.order, p.servo.tau_s, p.servo.wn_rad_s),
+            (1, Some(0.1), None)
+        );
+        for (text, key) in [
+            ("[propeller]\ncount = 3\n", "propeller.count"),
+            ("[servo]\norder = 1\n", "servo.tau_s"),
+            ("[servo]\ndelay_s = 0.0421\n", "servo.delay_s"),
+            ("[scale]\nmass = 0.0\n", "scale.mass"),
+            ("[plan]\nrpm_scale = -2.0\n", "plan.rpm_scale"),
+            ("[plan]\nskip = [\"sideways\"]\n", "sideways"),
+            ("[servo]\ntau = 0.1\n", "tau"),
+        ] {
+            let text = format!("name = \"x\"\n{text}");
+            let err = Scenario::from_toml(&text, "x.toml")
+                .and_then(|s| s.apply(Params::nominal(), "x.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains(key), "{key}: {err}");
         }
     }
 
