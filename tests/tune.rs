@@ -560,3 +560,111 @@ fn the_speed_margins_count_the_propeller_lag_once() {
         );
     }
 }
+
+/// Vehicles that differ from LoLo in structure (one propeller; first-order fin servos with a
+/// dead time; half scale; twice the mass with half the fin area): `record` then `fit` with the
+/// default spec gives gains for all four loops, and the steps on the truth overshoot at most
+/// 25 %, do not sit in saturation, and settle.
+#[test]
+fn vehicles_that_are_not_lolo_get_gains_for_every_loop() {
+    let dir = tmp("vehicles");
+    for scenario in [
+        "one-propeller",
+        "first-order-fins",
+        "half-scale",
+        "slow-heavy",
+    ] {
+        let log = dir.join(format!("{scenario}.mcap"));
+        let (ok, _, err) = run(&[
+            "record",
+            "--scenario",
+            scenario,
+            "-o",
+            log.to_str().unwrap(),
+        ]);
+        assert!(ok, "{scenario}: {err}");
+        let out = dir.join(format!("{scenario}.fit"));
+        let (ok, stdout, err) = run(&[
+            "fit",
+            log.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--no-rrd",
+        ]);
+        assert!(ok, "{scenario}: not every loop got gains:\n{stdout}\n{err}");
+        let j: serde_json::Value = serde_json::from_str(&read(&out.join("gains.json"))).unwrap();
+        let loops = j["loops"].as_array().unwrap();
+        assert_eq!(loops.len(), 4);
+        for l in loops {
+            let name = l["name"].as_str().unwrap();
+            assert!(
+                l["refused"].is_null(),
+                "{scenario} {name}: {}",
+                l["refused"]
+            );
+            let m = &l["on_truth"]["metrics"];
+            let (os, sat, settle) = (
+                m["overshoot_pct"].as_f64().unwrap(),
+                m["saturated_s"].as_f64().unwrap(),
+                m["settling_time_s"].as_f64(),
+            );
+            eprintln!(
+                "{scenario:16} {name:8} ω {:.3} rad/s ({}), truth: overshoot {os:.1} %, saturated {sat:.1} s, settled {}",
+                l["omega"].as_f64().unwrap(),
+                l["omega_choice"]["bound_by"].as_str().unwrap_or(""),
+                settle.map(|s| format!("{s:.0} s")).unwrap_or_else(|| "never".into())
+            );
+            assert!(
+                os <= 25.0,
+                "{scenario} {name}: overshoot {os:.1} % on the truth"
+            );
+            assert!(
+                sat < 0.5,
+                "{scenario} {name}: {sat:.1} s in saturation on the truth"
+            );
+            assert!(
+                settle.is_some(),
+                "{scenario} {name}: does not settle on the truth"
+            );
+        }
+    }
+    // The one-propeller vehicle: no propeller2 model, the differential term dropped, yaw kept.
+    let m: serde_json::Value =
+        serde_json::from_str(&read(&dir.join("one-propeller.fit/models.json"))).unwrap();
+    let models = m["models"].as_array().unwrap();
+    assert!(!models.iter().any(|me| me["model"] == "propeller2"));
+    let yaw = models.iter().find(|me| me["model"] == "yaw").unwrap();
+    assert!(yaw["error"].is_null(), "{}", yaw["error"]);
+    assert!(
+        !yaw["results"][0]["params"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|p| p["name"] == "th4"),
+        "the differential-thrust term is left out"
+    );
+    // The first-order fins: a first-order actuator with a dead time is chosen, and its margins
+    // carry it.
+    let m: serde_json::Value =
+        serde_json::from_str(&read(&dir.join("first-order-fins.fit/models.json"))).unwrap();
+    for fin in ["rudder", "elevator"] {
+        let me = m["models"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|me| me["model"] == fin)
+            .unwrap();
+        let kept = me["candidates"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|c| c["chosen"] == true)
+            .unwrap();
+        let label = kept["label"].as_str().unwrap();
+        eprintln!("first-order-fins {fin}: {label}");
+        assert!(
+            label.starts_with("first order") && label.contains("dead time"),
+            "{fin}: {label}"
+        );
+    }
+}

@@ -43,10 +43,11 @@ pub struct Segments {
 fn excited_input(ds: &Dataset, kind: ManeuverKind) -> Option<Vec<f64>> {
     let g = |s| ds.get(s);
     match kind {
-        ManeuverKind::Speed => {
-            let (a, b) = (g(Signal::N1Cmd)?, g(Signal::N2Cmd)?);
-            Some(a.iter().zip(b).map(|(a, b)| 0.5 * (a + b)).collect())
-        }
+        ManeuverKind::Speed => match (g(Signal::N1Cmd)?, g(Signal::N2Cmd)) {
+            (a, Some(b)) => Some(a.iter().zip(b).map(|(a, b)| 0.5 * (a + b)).collect()),
+            // One propeller.
+            (a, None) => Some(a.to_vec()),
+        },
         ManeuverKind::Differential => {
             let (a, b) = (g(Signal::N1Cmd)?, g(Signal::N2Cmd)?);
             Some(a.iter().zip(b).map(|(a, b)| 0.5 * (a - b)).collect())

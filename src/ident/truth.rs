@@ -120,13 +120,15 @@ impl Truth {
 
     /// The fin servo's truth values under the names the fin actuator models report.
     pub fn fin_truth(&self, rate_limited: bool) -> Vec<(&'static str, f64)> {
-        let (tau, k) = self.servo();
-        let mut v = vec![("tau", tau), ("k", k), ("dc_gain", 1.0), ("K", 1.0)];
-        let wn = (k / tau).sqrt();
-        if let Some(t63) = crate::ident::linear::t63_second_order(-1.0 / tau, wn * wn) {
-            v.push(("time_constant_s", t63));
+        let mut v = vec![("dc_gain", 1.0), ("K", 1.0)];
+        if self.fin_order() == 2 {
+            let (tau, k) = self.servo();
+            v.extend([("tau", tau), ("k", k)]);
+        } else {
+            v.push(("tau", self.fin_time_constant_s()));
         }
-        v.push(("delay_s", 0.0));
+        v.push(("time_constant_s", self.fin_time_constant_s()));
+        v.push(("delay_s", self.fin_delay_s()));
         if rate_limited {
             v.push((
                 "rate_limit",

@@ -163,7 +163,7 @@ struct Candidate {
 
 /// How long a step of a loop designed at ω is watched: long enough for it to settle.
 fn horizon(omega: f64) -> f64 {
-    (10.0 / omega).clamp(60.0, 300.0)
+    (12.0 / omega).clamp(60.0, 400.0)
 }
 
 /// The loop's plant, or why it has none; and the actuator it needs.
@@ -268,6 +268,16 @@ impl Ctx<'_> {
     }
 }
 
+/// The pitch step: the spec's, or half the depth loop's θ_ref limit but at most 40 % of the
+/// pitch the elevator holds at its limit (|K|·δ_max), rad.
+fn pitch_step(cx: &Ctx, k: f64) -> f64 {
+    match cx.spec.steps.pitch_deg.value() {
+        Some(d) => d.to_radians(),
+        None => (0.5 * cx.spec.depth.theta_ref_limit_deg.to_radians())
+            .min(0.4 * k.abs() * cx.plants.limits.fin_limit_rad),
+    }
+}
+
 /// Pitch PID (METHOD.md §5.1, seed 2.52) at ω; where T_d would be negative, α = α_c (the PI case).
 fn design_pitch(cx: &Ctx, base: &GainSet, omega: f64) -> Result<Candidate, String> {
     let (p, fin) = need(&cx.plants.pitch, &cx.plants.elevator, "pitch")?;
@@ -321,7 +331,7 @@ fn design_pitch(cx: &Ctx, base: &GainSet, omega: f64) -> Result<Candidate, Strin
             margins: Some(m),
             step: Some(StepTest {
                 lp: Loop::Pitch,
-                amplitude: cx.spec.steps.pitch_deg.to_radians(),
+                amplitude: pitch_step(cx, p.k),
                 u0: p.u0,
                 horizon_s: horizon(omega),
             }),

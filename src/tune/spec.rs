@@ -112,8 +112,9 @@ pub struct Steps {
     pub speed_m_s: OrAuto,
     pub depth_m: f64,
     pub heading_deg: f64,
-    /// The pitch loop's own step (its actuator check), deg.
-    pub pitch_deg: f64,
+    /// The pitch loop's own step (its actuator check), deg, or "auto": half the depth loop's
+    /// θ_ref limit, but at most 40 % of the pitch the elevator holds at its limit.
+    pub pitch_deg: OrAuto,
 }
 
 /// Actuator constants a user gives for an actuator the log cannot identify (first-order lag
@@ -230,9 +231,8 @@ impl Spec {
             anyhow::bail!("{origin}: [auto] needs 0 < peak_fraction <= 1, margins >= 0 (phase < 90°), actuator_ratio >= 1");
         }
         if self.steps.speed_m_s.value().is_some_and(|v| !(v > 0.0))
-            || !(self.steps.depth_m > 0.0
-                && self.steps.heading_deg > 0.0
-                && self.steps.pitch_deg > 0.0)
+            || self.steps.pitch_deg.value().is_some_and(|v| !(v > 0.0))
+            || !(self.steps.depth_m > 0.0 && self.steps.heading_deg > 0.0)
         {
             anyhow::bail!("{origin}: [steps] must be positive");
         }
