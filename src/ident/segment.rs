@@ -44,8 +44,12 @@ fn excited_input(ds: &Dataset, kind: ManeuverKind) -> Option<Vec<f64>> {
     let g = |s| ds.get(s);
     match kind {
         ManeuverKind::Speed => {
-            let (a, b) = (g(Signal::N1Cmd)?, g(Signal::N2Cmd)?);
-            Some(a.iter().zip(b).map(|(a, b)| 0.5 * (a + b)).collect())
+            let a = g(Signal::N1Cmd)?;
+            // A single-propeller vehicle has no n2: its one propeller command is the input.
+            Some(match g(Signal::N2Cmd) {
+                Some(b) => a.iter().zip(b).map(|(a, b)| 0.5 * (a + b)).collect(),
+                None => a.to_vec(),
+            })
         }
         ManeuverKind::Differential => {
             let (a, b) = (g(Signal::N1Cmd)?, g(Signal::N2Cmd)?);
