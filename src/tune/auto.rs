@@ -54,6 +54,11 @@ pub fn fastest<T: Clone>(
         .filter(|i| trials[*i].design.is_ok() && trials[*i].broken.is_empty())
         .collect();
     let Some(&first_ok) = cheap_ok.first() else {
+        let (fast, slow) = (why(&trials[0]), why(&trials[omegas.len() - 1]));
+        if fast == slow {
+            // Not a matter of ω: the plant or the actuator is missing.
+            return Err(fast);
+        }
         return Err(format!(
             "no ω between {:.4} and {:.4} rad/s keeps the rules: at {:.4} rad/s: {}; at {:.4} rad/s: {}",
             omegas[omegas.len() - 1],

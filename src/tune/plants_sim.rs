@@ -104,6 +104,8 @@ pub struct NonlinearPlant {
     prop: Option<[Actuator; 2]>,
     elevator: Option<Actuator>,
     rudder: Option<Actuator>,
+    /// The propeller command, followed at once where no propeller model exists.
+    n_cmd: [f64; 2],
     // States.
     u: f64,
     w: f64,
@@ -155,6 +157,7 @@ impl NonlinearPlant {
             }),
             elevator: fin(&p.elevator, l, true),
             rudder: fin(&p.rudder, l, true),
+            n_cmd: [n0, n0],
             u: u0,
             w: 0.0,
             q: 0.0,
@@ -167,7 +170,7 @@ impl NonlinearPlant {
 
     fn signal(&self, s: Signal) -> f64 {
         let act = |a: &Option<Actuator>| a.as_ref().map(|a| a.x).unwrap_or(0.0);
-        let prop = |i: usize| self.prop.as_ref().map(|p| p[i].x).unwrap_or(0.0);
+        let prop = |i: usize| self.prop.as_ref().map(|p| p[i].x).unwrap_or(self.n_cmd[i]);
         match s {
             Signal::U => self.u,
             Signal::W => self.w,
@@ -200,6 +203,7 @@ impl Plant for NonlinearPlant {
     fn advance(&mut self, cmd: &Command, dt: f64) {
         // Semi-implicit Euler at 200 Hz: the fastest dynamics (fin servos) need it.
         let (steps, h) = substeps(dt);
+        self.n_cmd = [cmd.n1_rpm, cmd.n2_rpm];
         let n_ref = self
             .prop
             .as_mut()
