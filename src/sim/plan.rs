@@ -330,6 +330,42 @@ mod tests {
     }
 
     #[test]
+    fn adapted_plan_scales_rpm_and_fins_and_leaves_maneuvers_out() {
+        let p = Plan::resolve("autotune").unwrap();
+        let a = p
+            .adapted(2.0, 0.5, &[ManeuverKind::Differential], "a test")
+            .unwrap();
+        assert_eq!(a.initial.rpm, 2.0 * p.initial.rpm);
+        assert!(a
+            .maneuvers
+            .iter()
+            .all(|m| m.kind != ManeuverKind::Differential));
+        assert_eq!(a.maneuvers.len() + 2, p.maneuvers.len());
+        for (m, n) in a.maneuvers.iter().zip(&p.maneuvers) {
+            assert_eq!(m.kind, n.kind);
+            assert_eq!(m.rpm, n.rpm.map(|r| 2.0 * r));
+            let (e, f) = match (&m.excitation, &n.excitation) {
+                (Some(e), Some(f)) => (e.max_abs(), f.max_abs()),
+                _ => continue,
+            };
+            let k = if m.kind == ManeuverKind::Speed {
+                2.0
+            } else {
+                0.5
+            };
+            assert_eq!(e, k * f, "{}", m.name);
+        }
+        assert!(a.description.contains("RPM levels ×2") && a.description.contains("a test"));
+        assert_eq!(p.adapted(1.0, 1.0, &[], "x").unwrap(), p);
+        use ManeuverKind::*;
+        let err = p
+            .adapted(1.0, 1.0, &[Hold, Speed, Pitch, Yaw, Differential], "x")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("no maneuver"), "{err}");
+    }
+
+    #[test]
     fn unknown_plan_lists_the_valid_ones() {
         let err = Plan::resolve("autotun").unwrap_err().to_string();
         assert!(err.contains("autotune") && err.contains("quick"), "{err}");
