@@ -540,14 +540,31 @@ pub fn doctor(paths: &[PathBuf], map: Option<&Path>) -> anyhow::Result<Report> {
     let by_name: BTreeMap<&str, &SignalReport> =
         signals.iter().map(|s| (s.signal.as_str(), s)).collect();
     let mut models = Vec::new();
+    let found = |s: Signal| {
+        by_name.get(s.name()).is_some_and(|r| {
+            matches!(
+                r.status,
+                SignalStatus::Found { .. } | SignalStatus::FromCommand
+            )
+        })
+    };
+    // A vehicle with one propeller: the estimate reads propeller 1 as the only thruster.
+    let one_propeller = !found(Signal::N2) && !found(Signal::N2Cmd) && found(Signal::N1Cmd);
     for (model, needed, kinds) in model_needs() {
         let mut needs = Vec::new();
         let mut notes = Vec::new();
         let actuator = matches!(model, "propeller1" | "propeller2" | "rudder" | "elevator");
+        if one_propeller && model == "propeller2" {
+            continue;
+        }
         for s in &needed {
             let Some(r) = by_name.get(s.name()) else {
                 continue;
             };
+            if one_propeller && matches!(s, Signal::N2 | Signal::N2Cmd) {
+                notes.push("one propeller: its thrust stands for both".to_string());
+                continue;
+            }
             match r.status {
                 SignalStatus::Found { .. } => {}
                 // A feedback from its command is enough for the vehicle models, not for the
