@@ -168,17 +168,31 @@ mod tests {
             f[1] <= 2.0 && f[1] > 1.8 && f[0] > 0.1 && f[0] < 0.12,
             "{f:?}"
         );
-        // Nothing feasible: the reasons at both ends.
+        // Nothing feasible: the reasons at both ends, or the one reason when it is not ω's.
         let e = fastest(
             10.0,
             "bandwidth",
-            |_| Trial::<f64> {
-                design: Err("no".into()),
+            |w| Trial::<f64> {
+                design: Err(if w > 1.0 { "too fast" } else { "too slow" }.into()),
                 broken: vec![],
             },
             sim,
         )
         .unwrap_err();
-        assert!(e.contains("no ω"), "{e}");
+        assert!(
+            e.contains("no ω") && e.contains("too fast") && e.contains("too slow"),
+            "{e}"
+        );
+        let e = fastest(
+            10.0,
+            "bandwidth",
+            |_| Trial::<f64> {
+                design: Err("no model".into()),
+                broken: vec![],
+            },
+            sim,
+        )
+        .unwrap_err();
+        assert_eq!(e, "no model");
     }
 }

@@ -179,13 +179,15 @@ fn need<'a, T>(
 
 fn limits_ok(p: &Plants, name: &str, rpm: bool) -> Result<(), String> {
     let l = &p.limits;
-    if rpm && !(l.max_rpm > l.min_rpm && l.max_rpm.is_finite()) {
-        return Err(format!("{name}: the propeller limits are unknown (no [limits] max_rpm and no propeller command in the log)"));
+    let known = match rpm {
+        true => l.max_rpm > l.min_rpm && l.max_rpm.is_finite(),
+        false => l.fin_limit_rad > 0.0 && l.fin_limit_rad.is_finite(),
+    };
+    match (known, rpm) {
+        (true, _) => Ok(()),
+        (false, true) => Err(format!("{name}: the propeller limits are unknown (no [limits] max_rpm and no propeller command in the log)")),
+        (false, false) => Err(format!("{name}: the fin limit is unknown (no [limits] fin_limit_deg and no fin command in the log)")),
     }
-    if !rpm && !(l.fin_limit_rad > 0.0 && l.fin_limit_rad.is_finite()) {
-        return Err(format!("{name}: the fin limit is unknown (no [limits] fin_limit_deg and no fin command in the log)"));
-    }
-    Ok(())
 }
 
 /// Speed PI (METHOD.md §5.2) at ω with the steady-state feedforward n0/u0 and the setpoint
