@@ -348,7 +348,7 @@ fn estimate_structure(
     opts: &EstimateOptions,
 ) -> ModelEstimate {
     match ModelData::new(ds, segs, &st.signals(), opts) {
-        Ok(data) => fit_model(ds, st, &data),
+        Ok(data) => fit_model(ds, st, &data, Mode::Full),
         Err((weak, e)) => failed(st, segs, &weak, e),
     }
 }
@@ -366,15 +366,34 @@ fn score(me: &ModelEstimate) -> Option<f64> {
     me.chosen_result().and_then(|r| r.fit.heldout_mean)
 }
 
+/// How much of the cross-validation a fit runs.
+#[derive(Clone, Copy, PartialEq)]
+enum Mode {
+    /// k-fold over maneuvers where it is well-posed, else halves; traces for the report.
+    Full,
+    /// Comparing candidate structures: the 2-fold halves of every maneuver alone, no traces.
+    Selection,
+}
+
 /// LS and IV estimates of a structure on its data, their Fit on all of it and on held-out data.
-fn fit_model(ds: &Dataset, st: &dyn Structure, data: &ModelData) -> ModelEstimate {
+fn fit_model(ds: &Dataset, st: &dyn Structure, data: &ModelData, mode: Mode) -> ModelEstimate {
     let mut me = empty_estimate(st, &data.segs);
     me.operating_speed_m_s = data.operating_speed_m_s;
     me.notes
         .extend(data.weak.iter().map(|w| format!("left out: {w}")));
     let all = &data.all;
-    let reference = column_rms(&stack(all.iter().map(|p| st.rows(p, None)).collect()).0);
-    let (ls, iv) = match fit_pieces(st, all, None) {
+    let full = mode == Mode::Full;
+    // Comparing candidates, the parameters come from the first half (its own first fold).
+    let base = match (full, data.halves.first()) {
+        (false, Some((first, _))) => first,
+        _ => all,
+    };
+    let reference = if full {
+        column_rms(&stack(all.iter().map(|p| st.rows(p, None)).collect()).0)
+    } else {
+        vec![]
+    };
+    let (ls, iv) = match fit_pieces(st, base, None) {
         Ok(r) => r,
         Err(e) => {
             me.error = Some(e.to_string());
@@ -387,10 +406,17 @@ fn fit_model(ds: &Dataset, st: &dyn Structure, data: &ModelData) -> ModelEstimat
     let fit_folds = |folds: &[(Vec<Piece>, Vec<Piece>)]| -> Vec<FoldFit> {
         folds
             .iter()
-            .map(|(tp, _)| fit_pieces(st, tp, Some(&reference)).ok())
+            .enumerate()
+            .map(|(i, (tp, _))| {
+                if !full && i == 0 {
+                    Some((ls.clone(), iv.clone()))
+                } else {
+                    fit_pieces(st, tp, full.then_some(&reference[..])).ok()
+                }
+            })
             .collect()
     };
-    let kfold = fit_folds(&data.kfold);
+    let kfold = if full { fit_folds(&data.kfold) } else { vec![] };
     let (folds, fold_estimates, scheme) = if !kfold.is_empty() && kfold.iter().all(|f| f.is_some())
     {
         (
@@ -399,15 +425,13 @@ fn fit_model(ds: &Dataset, st: &dyn Structure, data: &ModelData) -> ModelEstimat
             format!("k-fold over {} maneuvers", data.segs.len()),
         )
     } else {
-        {
-            let f = fit_folds(&data.halves);
-            let scheme = if f.iter().all(|f| f.is_none()) {
-                "none (too little data to hold any out)".to_string()
-            } else {
-                "halves of each maneuver (2-fold)".to_string()
-            };
-            (&data.halves, f, scheme)
-        }
+        let f = fit_folds(&data.halves);
+        let scheme = if f.iter().all(|f| f.is_none()) {
+            "none (too little data to hold any out)".to_string()
+        } else {
+            "halves of each maneuver (2-fold)".to_string()
+        };
+        (&data.halves, f, scheme)
     };
     let mut fold_fits: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
     // Held-out simulations, kept for the report: (estimator, piece, simulated).
@@ -454,7 +478,7 @@ fn fit_model(ds: &Dataset, st: &dyn Structure, data: &ModelData) -> ModelEstimat
             sigma2: e.sigma2,
             samples: e.n,
             fit: FitScores {
-                estimation: fit_on(st, &e.theta, all),
+                estimation: full.then(|| fit_on(st, &e.theta, all)).flatten(),
                 heldout_mean: m.filter(|v| v.is_finite()),
                 heldout_std: s,
                 heldout_folds: folds
@@ -462,7 +486,9 @@ fn fit_model(ds: &Dataset, st: &dyn Structure, data: &ModelData) -> ModelEstimat
                     .map(|f| if f.is_finite() { *f } else { f64::NAN })
                     .collect(),
                 scheme: scheme.clone(),
-                diverged_s: diverged_at(st, &e.theta, all, ds.h()),
+                diverged_s: full
+                    .then(|| diverged_at(st, &e.theta, all, ds.h()))
+                    .flatten(),
             },
         });
     }
@@ -474,7 +500,7 @@ fn fit_model(ds: &Dataset, st: &dyn Structure, data: &ModelData) -> ModelEstimat
     me.chosen = choose(&me.results);
     // Traces for the report: the chosen model on all its data, and the fold models on the data
     // each did not see.
-    if let Some(r) = me.chosen_result() {
+    if let Some(r) = me.chosen_result().filter(|_| mode == Mode::Full) {
         let theta: Vec<f64> = r.params.iter().map(|p| p.value).collect();
         let chosen = r.estimator;
         let trace = |p: &Piece, simulated: Vec<f64>, heldout: bool| Trace {
@@ -546,7 +572,7 @@ fn select_actuator(
             let mut family_best = f64::NEG_INFINITY;
             for delay in 0..=max_delay {
                 let c = Arx::actuator(name, cmd, fb, second, delay, *rl);
-                let me = fit_model(ds, &c, &data);
+                let me = fit_model(ds, &c, &data, Mode::Selection);
                 let s = score(&me).unwrap_or(f64::NEG_INFINITY);
                 family_best = family_best.max(s);
                 fitted.push((c, me));
@@ -613,7 +639,8 @@ fn select_actuator(
         me.candidates = candidates;
         return me;
     };
-    let (c, mut me) = fitted.into_iter().nth(i).expect("picked from the list");
+    let (c, _) = fitted.into_iter().nth(i).expect("picked from the list");
+    let mut me = fit_model(ds, &c, &data, Mode::Full);
     me.notes.push(format!(
         "structure from the data: {} ({} candidates, held-out Fit {:.1} %)",
         c.candidate_label(h),
@@ -677,8 +704,7 @@ fn select_terms(
         }
         None => true,
     });
-    let mut me = fit_model(ds, &base, &data);
-    let mut current = score(&me);
+    let mut current = score(&fit_model(ds, &base, &data, Mode::Selection));
     loop {
         let mut best: Option<(usize, ModelEstimate, f64)> = None;
         for (i, t) in pool.iter().enumerate() {
@@ -688,7 +714,7 @@ fn select_terms(
             trial
                 .terms
                 .sort_by_key(|x| order.iter().position(|n| *n == x.name));
-            let m = fit_model(ds, &trial, &data);
+            let m = fit_model(ds, &trial, &data, Mode::Selection);
             let gain = match (score(&m), current) {
                 (Some(s), Some(c)) => s - c,
                 (Some(_), None) => f64::INFINITY,
@@ -720,7 +746,6 @@ fn select_terms(
                 base.terms
                     .sort_by_key(|x| order.iter().position(|n| *n == x.name));
                 current = score(&m);
-                me = m;
             }
             _ => break,
         }
@@ -733,6 +758,7 @@ fn select_terms(
             .collect::<Vec<_>>()
             .join(", ")
     ));
+    let mut me = fit_model(ds, &base, &data, Mode::Full);
     me.notes.extend(notes);
     me.candidates = candidates;
     me
@@ -1049,7 +1075,7 @@ fn linear_model(
     }
     let data = ModelData::new(ds, segs, &signals, opts).ok();
     let mut me = match &data {
-        Some(d) => fit_model(ds, arx, d),
+        Some(d) => fit_model(ds, arx, d, Mode::Full),
         None => estimate_structure(ds, arx, segs, opts),
     };
     add_linearised(&mut me, nl, score, data.as_ref(), read_off);
@@ -1070,26 +1096,16 @@ fn p(name: &str, unit: &str, meaning: &str, value: f64) -> Param {
 /// The linear loop models are fitted at 20 Hz / 4 = 5 Hz on the low-passed signals.
 const LINEAR_DECIMATION: usize = 4;
 
-/// All models of METHOD.md §3 from a dataset and its segments.
-pub fn estimate(ds: &Dataset, segs: &Segments, log_sha256: &str, opts: &EstimateOptions) -> Models {
+/// The actuator models (seed 2.32–2.33), the structure of each from the data.
+fn actuator_models(
+    ds: &Dataset,
+    segs: &Segments,
+    opts: &EstimateOptions,
+    truth: Option<&Truth>,
+    one_propeller: bool,
+) -> Vec<ModelEstimate> {
     use ManeuverKind::*;
     let mut models = Vec::new();
-    let mut warnings = Vec::new();
-    let truth = ds.truth_parameters().and_then(Truth::from_toml);
-    let observed = observe(ds, segs);
-    let one_propeller = observed.propellers == Some(1);
-    let single;
-    let ds = if one_propeller {
-        warnings.push(
-            "the log has one propeller (no n2/n2_cmd): the models use it as the only thruster, and the differential-thrust term drops out".into(),
-        );
-        single = with_one_propeller(ds);
-        &single
-    } else {
-        ds
-    };
-
-    // Actuators (seed 2.32–2.33): the structure of each from the data.
     let prop_segs = of_kinds(segs, &[Speed, Differential]);
     for (name, cmd, fb) in [
         ("propeller1", Signal::N1Cmd, Signal::N1),
@@ -1100,7 +1116,7 @@ pub fn estimate(ds: &Dataset, segs: &Segments, log_sha256: &str, opts: &Estimate
         }
         let limit = rate_limit(ds, fb, &prop_segs);
         let mut me = select_actuator(ds, name, cmd, fb, &prop_segs, opts, limit);
-        if let Some(t) = &truth {
+        if let Some(t) = truth {
             set_truth(
                 &mut me,
                 &[
@@ -1138,20 +1154,50 @@ pub fn estimate(ds: &Dataset, segs: &Segments, log_sha256: &str, opts: &Estimate
         note_saturation(ds, cmd, fb, &mut me, |v| {
             format!("{:.1} deg", v.to_degrees())
         });
-        if let Some(t) = &truth {
+        if let Some(t) = truth {
             set_truth(&mut me, &t.fin_truth(limit.is_some()));
         }
         models.push(me);
     }
 
-    // Nonlinear decoupled models (METHOD.md §3.2), their terms from the data.
+    models
+}
+
+/// All models of METHOD.md §3 from a dataset and its segments.
+pub fn estimate(ds: &Dataset, segs: &Segments, log_sha256: &str, opts: &EstimateOptions) -> Models {
+    use ManeuverKind::*;
+    let mut models = Vec::new();
+    let mut warnings = Vec::new();
+    let truth = ds.truth_parameters().and_then(Truth::from_toml);
+    let observed = observe(ds, segs);
+    let one_propeller = observed.propellers == Some(1);
+    let single;
+    let ds = if one_propeller {
+        warnings.push(
+            "the log has one propeller (no n2/n2_cmd): the models use it as the only thruster, and the differential-thrust term drops out".into(),
+        );
+        single = with_one_propeller(ds);
+        &single
+    } else {
+        ds
+    };
+
+    // The actuators and the nonlinear models are independent: one on each core.
     let speed = of_kinds(segs, &[Speed]);
     let pitch = of_kinds(segs, &[Pitch]);
-    let yaw = of_kinds(segs, &[Yaw, Differential]);
-    let surge = select_terms(ds, structures::surge(), &speed, opts);
-    let pitch_nl = select_terms(ds, structures::pitch(), &pitch, opts);
-    let yaw_nl = select_terms(ds, structures::yaw(), &yaw, opts);
-    let heave = select_terms(ds, structures::heave(), &pitch, opts);
+    let (actuators, (surge, pitch_nl, yaw_nl, heave)) = std::thread::scope(|s| {
+        let act = s.spawn(|| actuator_models(ds, segs, opts, truth.as_ref(), one_propeller));
+        // Nonlinear decoupled models (METHOD.md §3.2), their terms from the data.
+        let yaw = of_kinds(segs, &[Yaw, Differential]);
+        let nl = (
+            select_terms(ds, structures::surge(), &speed, opts),
+            select_terms(ds, structures::pitch(), &pitch, opts),
+            select_terms(ds, structures::yaw(), &yaw, opts),
+            select_terms(ds, structures::heave(), &pitch, opts),
+        );
+        (act.join().expect("the actuator models do not panic"), nl)
+    });
+    models.extend(actuators);
 
     // Linear loop models (METHOD.md §3.3): ARX, and read off the nonlinear models.
     let arx1 = |name, input, output, eq| Arx {
