@@ -766,6 +766,8 @@ fn the_example_csv_imports_into_the_lolo_topics() {
     assert_eq!(s.maneuvers, 2, "the trim's end and the speed maneuver");
     // Every LoLo topic but the simulator's truth, with the types and schemas record writes.
     let log = McapLog::open(&out).unwrap();
+    // No [limits] in the map: no limits declared.
+    assert!(!log.metadata().unwrap().iter().any(|(n, _)| n == "limits"));
     let want: Vec<(&str, &str)> = TOPICS
         .iter()
         .filter(|(t, _)| !t.starts_with("/lolo/sim/"))
@@ -828,6 +830,30 @@ fn the_example_csv_imports_into_the_lolo_topics() {
     let r = doctor(&[out], None).unwrap();
     assert_eq!(r.found_signals().len(), 20, "{}", r.render());
     assert_eq!(r.files[0].source.as_deref(), Some("csv import"));
+}
+
+#[test]
+fn a_csv_maps_limits_go_into_the_logs_metadata() {
+    let dir = tmp("csv-limits");
+    let map = dir.join("map.toml");
+    let text = std::fs::read_to_string(docs("example-csv-map.toml")).unwrap();
+    std::fs::write(
+        &map,
+        format!("{text}\n[limits]\nmax_rpm = 800.0\nfin_rate_deg_s = 25.0\n"),
+    )
+    .unwrap();
+    let out = dir.join("example.mcap");
+    import_csv(&docs("example.csv"), &map, &out, false).unwrap();
+    let log = McapLog::open(&out).unwrap();
+    let md = log.metadata().unwrap();
+    let limits = &md
+        .iter()
+        .find(|(n, _)| n == "limits")
+        .expect("a limits record")
+        .1;
+    assert_eq!(limits.get("max_rpm").map(|s| s.as_str()), Some("800"));
+    assert_eq!(limits.get("fin_rate_deg_s").map(|s| s.as_str()), Some("25"));
+    assert!(limits["source"].contains("CSV map"), "{limits:?}");
 }
 
 #[test]

@@ -668,3 +668,55 @@ fn vehicles_that_are_not_lolo_get_gains_for_every_loop() {
         );
     }
 }
+
+/// The vehicle's limits from a topic map's [limits] table override the log's metadata, and the
+/// controllers' output limits follow them.
+#[test]
+fn limits_come_from_the_topic_map_and_are_said_so() {
+    let dir = tmp("limits");
+    let map = dir.join("map.toml");
+    std::fs::write(
+        &map,
+        format!(
+            "{}\n[limits]\nmax_rpm = 900.0\nmin_rpm = 0.0\nfin_limit_deg = 18.0\n",
+            lolo_id::log::topicmap::LOLO_MAP_TOML
+        ),
+    )
+    .unwrap();
+    let out = dir.join("fit");
+    let (_, stdout, err) = run(&[
+        "fit",
+        shipped_log().to_str().unwrap(),
+        "--map",
+        map.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--no-rrd",
+    ]);
+    assert!(
+        stdout.contains("max_rpm = 900 RPM (topic map"),
+        "{stdout}\n{err}"
+    );
+    assert!(
+        stdout.contains("fin_limit_deg = 18.00 deg (topic map"),
+        "{stdout}"
+    );
+    let (g, _) = GainSet::load(&out.join("gains.toml")).unwrap();
+    assert_eq!((g.speed.output_min, g.speed.output_max), (0.0, 900.0));
+    assert!((g.heading.output_max - 18f64.to_radians()).abs() < 1e-12);
+    // And the spec's [limits] override the map's.
+    let spec = dir.join("spec.toml");
+    std::fs::write(&spec, "[limits]\nmax_rpm = 950.0\n").unwrap();
+    let (_, stdout, _) = run(&[
+        "fit",
+        shipped_log().to_str().unwrap(),
+        "--map",
+        map.to_str().unwrap(),
+        "--spec",
+        spec.to_str().unwrap(),
+        "-o",
+        dir.join("fit2").to_str().unwrap(),
+        "--no-rrd",
+    ]);
+    assert!(stdout.contains("max_rpm = 950 RPM (the spec)"), "{stdout}");
+}

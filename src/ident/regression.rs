@@ -285,6 +285,21 @@ mod tests {
     }
 
     #[test]
+    fn a_diverging_simulation_fails_instead_of_scoring_its_start() {
+        // Perfect for 90 samples, then NaN: scoring only the finite part would give 100 %.
+        let y: Vec<f64> = (0..100).map(|k| (k as f64 * 0.1).sin()).collect();
+        let mut yhat = y.clone();
+        for v in yhat.iter_mut().skip(90) {
+            *v = f64::NAN;
+        }
+        assert_eq!(fit_percent(&y, &yhat), None);
+        // A gap in the measurement is not a divergence.
+        let mut ygap = y.clone();
+        ygap[50] = f64::NAN;
+        assert_eq!(fit_percent(&ygap, &y), Some(100.0));
+    }
+
+    #[test]
     fn fit_is_100_for_a_perfect_model_and_0_for_the_mean() {
         let y = [1.0, 2.0, 3.0, 4.0];
         assert_eq!(fit_percent(&y, &y), Some(100.0));
