@@ -67,8 +67,16 @@ pub struct LoopDesign {
 impl LoopDesign {
     fn refused(name: &str, why: String) -> LoopDesign {
         LoopDesign {
-            name: name.into(),
             refused: Some(why),
+            ..LoopDesign::blank(name)
+        }
+    }
+
+    /// A design with nothing filled in yet but its name.
+    fn blank(name: &str) -> LoopDesign {
+        LoopDesign {
+            name: name.into(),
+            refused: None,
             plant: String::new(),
             model: None,
             omega: f64::NAN,
@@ -219,8 +227,6 @@ fn design_speed(cx: &Ctx, base: &GainSet, omega: f64) -> Result<Candidate, Strin
     let amplitude = speed_step(cx, p.u0);
     Ok(Candidate {
         design: LoopDesign {
-            name: "speed".into(),
-            refused: None,
             plant: format!(
                 "K/(1 + sT): K = {:.3e} (m/s)/RPM, T = {:.2} s at u0 = {:.2} m/s, from the propeller {}",
                 p.k,
@@ -230,7 +236,6 @@ fn design_speed(cx: &Ctx, base: &GainSet, omega: f64) -> Result<Candidate, Strin
             ),
             model: Some(p.from.clone()),
             omega,
-            omega_choice: None,
             zeta,
             alpha: f64::NAN,
             standard: Some(pi),
@@ -244,10 +249,7 @@ fn design_speed(cx: &Ctx, base: &GainSet, omega: f64) -> Result<Candidate, Strin
                 u0: p.u0,
                 horizon_s: horizon(omega),
             }),
-            on_model: None,
-            on_truth: None,
-            warnings: vec![],
-            reference: None,
+            ..LoopDesign::blank("speed")
         },
         gains,
     })
@@ -315,15 +317,12 @@ fn design_pitch(cx: &Ctx, base: &GainSet, omega: f64) -> Result<Candidate, Strin
     });
     Ok(Candidate {
         design: LoopDesign {
-            name: "pitch".into(),
-            refused: None,
             plant: format!(
                 "K/(1 + a1 s + a2 s²): K = {:.3} rad/rad, a1 = {:.2} s, a2 = {:.2} s² at u0 = {:.2} m/s",
                 p.k, p.a1, p.a2, p.u0
             ),
             model: Some(p.from.clone()),
             omega,
-            omega_choice: None,
             zeta: s.zeta,
             alpha,
             standard: Some(pidd),
@@ -337,10 +336,8 @@ fn design_pitch(cx: &Ctx, base: &GainSet, omega: f64) -> Result<Candidate, Strin
                 u0: p.u0,
                 horizon_s: horizon(omega),
             }),
-            on_model: None,
-            on_truth: None,
             warnings,
-            reference: None,
+            ..LoopDesign::blank("pitch")
         },
         gains,
     })
@@ -366,12 +363,9 @@ fn design_depth(cx: &Ctx, base: &GainSet, omega: f64) -> Result<Candidate, Strin
     });
     Ok(Candidate {
         design: LoopDesign {
-            name: "depth".into(),
-            refused: None,
             plant: format!("ż ≈ −u0·θ over the pitch loop, u0 = {:.2} m/s", p.u0),
             model: Some(p.from.clone()),
             omega,
-            omega_choice: None,
             zeta: s.zeta,
             alpha: f64::NAN,
             standard: None,
@@ -385,10 +379,7 @@ fn design_depth(cx: &Ctx, base: &GainSet, omega: f64) -> Result<Candidate, Strin
                 u0: p.u0,
                 horizon_s: horizon(omega),
             }),
-            on_model: None,
-            on_truth: None,
-            warnings: vec![],
-            reference: None,
+            ..LoopDesign::blank("depth")
         },
         gains,
     })
@@ -427,15 +418,12 @@ fn design_heading(cx: &Ctx, base: &GainSet, omega: f64) -> Result<Candidate, Str
     });
     Ok(Candidate {
         design: LoopDesign {
-            name: "heading".into(),
-            refused: None,
             plant: format!(
                 "K/(s(1 + sT)): K = {:.3} (rad/s)/rad, T = {:.2} s at u0 = {:.2} m/s",
                 p.k, p.t_s, p.u0
             ),
             model: Some(p.from.clone()),
             omega,
-            omega_choice: None,
             zeta: s.zeta,
             alpha,
             standard: None,
@@ -449,10 +437,8 @@ fn design_heading(cx: &Ctx, base: &GainSet, omega: f64) -> Result<Candidate, Str
                 u0: p.u0,
                 horizon_s: horizon(omega),
             }),
-            on_model: None,
-            on_truth: None,
             warnings,
-            reference: None,
+            ..LoopDesign::blank("heading")
         },
         gains,
     })
