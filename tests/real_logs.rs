@@ -1376,3 +1376,52 @@ fn cli_doctor() {
         );
     }
 }
+
+#[test]
+fn a_topic_without_messages_is_said_so_and_header_time_falls_back_where_there_is_no_header() {
+    // The starboard feedback's channel is in the file, with no message on it.
+    let dir = tmp("empty-topic");
+    let log = dir.join("empty.mcap");
+    rewrite(&shipped_log(), &log, |t, _, _| {
+        if t == "/lolo/core/thruster2_fb" {
+            Edit::Drop
+        } else {
+            Edit::Keep
+        }
+    });
+    let ds = load(&[log], &LoadOptions::default()).unwrap();
+    assert!(
+        ds.warnings
+            .iter()
+            .any(|w| w.contains("/lolo/core/thruster2_fb is in the log but holds no message")),
+        "{:?}",
+        ds.warnings
+    );
+    assert!(!ds
+        .warnings
+        .iter()
+        .any(|w| w.contains("thruster2_fb is not in the log")));
+    // time_source = "header": topics whose type has a header use it, the others (Float32
+    // depth, the thruster commands) their log time, said once per topic.
+    let text = LOLO_MAP_TOML.replace("time_source = \"log_time\"", "time_source = \"header\"");
+    assert_ne!(text, LOLO_MAP_TOML);
+    let map = TopicMap::from_toml(&text, "header.toml").unwrap();
+    let ds = load(
+        &[shipped_log()],
+        &LoadOptions {
+            map,
+            ..LoadOptions::default()
+        },
+    )
+    .unwrap();
+    let z = ds.get(Signal::Z).expect("depth read on log time");
+    assert!(z.iter().filter(|v| v.is_finite()).count() > 10_000);
+    assert!(
+        ds.warnings
+            .iter()
+            .any(|w| w.contains("/lolo/dr/depth has no header: its log time is used")),
+        "{:?}",
+        ds.warnings
+    );
+    assert!(ds.get(Signal::U).is_some() && ds.get(Signal::N1).is_some());
+}

@@ -38,6 +38,8 @@ struct Extracted {
     metadata: BTreeMap<String, BTreeMap<String, String>>,
     /// Signals whose topic is not in the log.
     absent: Vec<(Signal, String)>,
+    /// Signals whose topic is in the log but holds no message.
+    empty: Vec<(Signal, String)>,
     /// Per topic, messages the file stored out of log-time order.
     out_of_order: Vec<(String, u64)>,
     /// The reader's warnings about the files.
@@ -55,15 +57,41 @@ struct TopicReader<'m> {
 }
 
 impl<'m> TopicReader<'m> {
-    fn new(log: &McapLog, map: &'m TopicMap, topic: &str) -> Result<Self, LogError> {
+    /// The topic's reader; with `time_source = "header"`, a topic whose type has no header
+    /// falls back to log time (the second value says so).
+    fn new(log: &McapLog, map: &'m TopicMap, topic: &str) -> Result<(Self, bool), LogError> {
         let schema = log.schema(topic)?;
-        let fields = map.fields_of(topic);
+        let mut fields = map.fields_of(topic);
         let refs: Vec<&str> = fields.iter().map(|s| s.as_str()).collect();
-        let picker = FieldPicker::new(&schema, &refs).map_err(|e| LogError::Topic {
-            path: log.path().display().to_string(),
-            topic: topic.to_string(),
-            source: Box::new(e),
-        })?;
+        let mut no_header = false;
+        let picker = match FieldPicker::new(&schema, &refs) {
+            Ok(p) => p,
+            Err(e) => {
+                let is_header = |f: &String| f.starts_with("header.stamp.");
+                let without: Vec<String> =
+                    fields.iter().filter(|f| !is_header(f)).cloned().collect();
+                let retry = (without.len() < fields.len())
+                    .then(|| {
+                        let r: Vec<&str> = without.iter().map(|s| s.as_str()).collect();
+                        FieldPicker::new(&schema, &r).ok()
+                    })
+                    .flatten();
+                match retry {
+                    Some(p) => {
+                        no_header = true;
+                        fields = without;
+                        p
+                    }
+                    None => {
+                        return Err(LogError::Topic {
+                            path: log.path().display().to_string(),
+                            topic: topic.to_string(),
+                            source: Box::new(e),
+                        })
+                    }
+                }
+            }
+        };
         let sinks = map
             .signals
             .iter()
@@ -87,16 +115,19 @@ impl<'m> TopicReader<'m> {
                 Some((sig, s, slots))
             })
             .collect();
-        Ok(TopicReader {
-            topic: topic.to_string(),
-            stamp_slots: (
-                fields.iter().position(|f| f == "header.stamp.sec"),
-                fields.iter().position(|f| f == "header.stamp.nanosec"),
-            ),
-            out: vec![f64::NAN; fields.len()],
-            picker,
-            sinks,
-        })
+        Ok((
+            TopicReader {
+                topic: topic.to_string(),
+                stamp_slots: (
+                    fields.iter().position(|f| f == "header.stamp.sec"),
+                    fields.iter().position(|f| f == "header.stamp.nanosec"),
+                ),
+                out: vec![f64::NAN; fields.len()],
+                picker,
+                sinks,
+            },
+            no_header,
+        ))
     }
 
     /// Picks one message's fields and appends the converted samples.
@@ -158,7 +189,10 @@ impl<'m> TopicReader<'m> {
 fn extract(logs: &[McapLog], map: &TopicMap) -> Result<(Extracted, u64), LogError> {
     let mut ex = Extracted::default();
     let mut raw_ns: BTreeMap<Signal, (String, Vec<u64>, Vec<f64>)> = BTreeMap::new();
+    let mut in_log: std::collections::BTreeSet<String> = Default::default();
+    let mut has_messages: std::collections::BTreeSet<String> = Default::default();
     for log in logs {
+        in_log.extend(log.topics().iter().map(|t| t.name.clone()));
         for (name, m) in log.metadata()? {
             ex.metadata.insert(name, m);
         }
@@ -166,7 +200,14 @@ fn extract(logs: &[McapLog], map: &TopicMap) -> Result<(Extracted, u64), LogErro
         let mut readers: Vec<TopicReader> = Vec::new();
         for topic in map.topics() {
             if log.topic(&topic).is_some() {
-                readers.push(TopicReader::new(log, map, &topic)?);
+                let (reader, no_header) = TopicReader::new(log, map, &topic)?;
+                if no_header && map.time_source == TimeSource::Header {
+                    ex.log_warnings.push(format!(
+                        "{}: {topic} has no header: its log time is used (time_source = \"header\")",
+                        log.path().display()
+                    ));
+                }
+                readers.push(reader);
             }
         }
         let mut wanted: Vec<&str> = readers.iter().map(|r| r.topic.as_str()).collect();
@@ -186,6 +227,9 @@ fn extract(logs: &[McapLog], map: &TopicMap) -> Result<(Extracted, u64), LogErro
         for msg in &mut stream {
             let msg = msg?;
             if let Some(&i) = index.get(&*msg.topic) {
+                if !has_messages.contains(&*msg.topic) {
+                    has_messages.insert(msg.topic.to_string());
+                }
                 readers[i]
                     .take(map, msg.log_time, &msg.data, &mut raw_ns)
                     .map_err(|e| LogError::Message {
@@ -244,7 +288,11 @@ fn extract(logs: &[McapLog], map: &TopicMap) -> Result<(Extracted, u64), LogErro
     for (name, src) in &map.signals {
         if let Some(sig) = Signal::from_name(name) {
             if !raw_ns.contains_key(&sig) {
-                ex.absent.push((sig, src.topic.clone()));
+                if in_log.contains(&src.topic) && !has_messages.contains(&src.topic) {
+                    ex.empty.push((sig, src.topic.clone()));
+                } else if !in_log.contains(&src.topic) {
+                    ex.absent.push((sig, src.topic.clone()));
+                }
             }
         }
     }
@@ -378,6 +426,12 @@ fn build(ex: Extracted, t0: u64, source: String, rate_hz: f64) -> Dataset {
                 sig.name()
             ));
         }
+    }
+    for (sig, topic) in &ex.empty {
+        warnings.push(format!(
+            "signal `{}`: topic {topic} is in the log but holds no message",
+            sig.name()
+        ));
     }
     let metadata = ex.metadata;
     Dataset {
