@@ -5,8 +5,7 @@ use std::path::Path;
 
 use lolo_id::control::GainSet;
 
-mod common;
-use common::{run, shipped_log, tmp};
+use crate::common::{run, shipped_log, tmp};
 
 fn read(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))

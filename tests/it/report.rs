@@ -8,8 +8,7 @@ use lolo_id::report::recording::{log_report, ReportData};
 use lolo_id::tune::spec::Spec;
 use rerun::log::{Chunk, LogMsg};
 
-mod common;
-use common::{run, shipped_log, tmp};
+use crate::common::{run, shipped_log, tmp};
 
 /// Entity path → (archetype names, rows) over every chunk of the recording (not the blueprint).
 fn contents(msgs: Vec<LogMsg>) -> BTreeMap<String, (Vec<String>, usize)> {
@@ -191,7 +190,7 @@ fn fit_writes_a_small_report_quickly() {
     assert!(ok, "{err}");
     assert!(!out2.join("report.rrd").exists());
     let out3 = dir.join("spawn.fit");
-    let (ok, _, err) = common::bin()
+    let (ok, _, err) = crate::common::bin()
         .args([
             "fit",
             shipped_log().to_str().unwrap(),

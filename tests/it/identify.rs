@@ -13,8 +13,7 @@ use lolo_id::pipeline::{estimate_models, Input};
 use lolo_id::record::{record, RecordOptions};
 use lolo_id::sim::ManeuverKind;
 
-mod common;
-use common::{rewrite, run, shared_data, shipped_log, tmp, Edit};
+use crate::common::{rewrite, run, shared_data, shipped_log, tmp, Edit};
 
 fn models_of(path: &Path) -> Models {
     let input = Input {
@@ -394,7 +393,7 @@ fn duplicates_disorder_gaps_and_nan_are_reported_not_bridged() {
 fn too_little_excitation_names_the_maneuver_and_the_fix() {
     let dir = tmp("weak");
     let plan = dir.join("weak.toml");
-    let text = include_str!("../src/sim/plans/quick.toml")
+    let text = include_str!("../../src/sim/plans/quick.toml")
         .replace("lo = -12.0, hi = 12.0", "lo = -0.3, hi = 0.3");
     std::fs::write(&plan, text).unwrap();
     let log = dir.join("weak.mcap");

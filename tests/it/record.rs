@@ -11,8 +11,7 @@ use lolo_id::record::{prepare, RecordOptions};
 use lolo_id::sim::{self, Event, ManeuverEventKind, SimError, Sink};
 use lolo_id::vehicle::dynamics::ix;
 
-mod common;
-use common::{bin, run, tmp};
+use crate::common::{bin, run, tmp};
 
 /// Everything the simulation handed to the writer, kept for comparison.
 #[derive(Default)]

@@ -27,8 +27,7 @@ use lolo_id::pipeline::{estimate_models, Input};
 use lolo_id::sim::plan_export::{export_plan, to_csv_with_header, to_json, PlanHeader};
 use lolo_id::sim::Plan;
 
-mod common;
-use common::{rewrite, run, shared_data, shipped_log, tmp, Edit};
+use crate::common::{rewrite, run, shared_data, shipped_log, tmp, Edit};
 
 const S: u64 = 1_000_000_000;
 const MS: u64 = 1_000_000;

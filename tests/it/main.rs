@@ -1,0 +1,15 @@
+//! The integration tests, in one test binary (one link instead of nine; run a part with
+//! `cargo test --release --test it tune::`): end to end through the binary and the library, on
+//! the shipped log, on logs recorded here, and on the real ROS 2 bags of `../shared/data`.
+
+mod common;
+
+mod calibration;
+mod fuzz;
+mod identify;
+mod mcap_robustness;
+mod real_logs;
+mod record;
+mod report;
+mod ros2_bags;
+mod tune;
