@@ -309,6 +309,11 @@ fn log_models(rec: &RecordingStream, m: &Models) -> anyhow::Result<()> {
         "/tables/models",
         &rerun::TextDocument::new(table).with_media_type(rerun::MediaType::markdown()),
     )?;
+    rec.log_static(
+        "/tables/structure",
+        &rerun::TextDocument::new(super::tables::structure_markdown(m))
+            .with_media_type(rerun::MediaType::markdown()),
+    )?;
     Ok(())
 }
 
@@ -392,6 +397,26 @@ fn log_tuning(rec: &RecordingStream, t: &TuneResult) -> anyhow::Result<()> {
             warn.push_str(&format!("- {w}\n"));
         }
     }
+    md.push_str("\n## How ω was chosen\n\n| loop | ω rad/s | how | bound by | rules hold for | setpoint weight b |\n|---|---|---|---|---|---|\n");
+    for l in t.loops.iter().filter(|l| l.refused.is_none()) {
+        if let Some(c) = &l.omega_choice {
+            md.push_str(&format!(
+                "| {} | {:.4} | {} | {} | {} | {:.3} |\n",
+                l.name,
+                c.omega,
+                c.how,
+                c.bound_by,
+                c.feasible
+                    .map(|f| format!("{:.4}–{:.4}", f[0], f[1]))
+                    .unwrap_or_default(),
+                l.setpoint_weight
+            ));
+        }
+    }
+    md.push_str("\n## The vehicle's limits\n\n");
+    for src in &t.plants.limits.sources {
+        md.push_str(&format!("- {src}\n"));
+    }
     md.push_str(&format!("\nSchedule: {}\n", t.schedule_law));
     rec.log_static(
         "/tables/gains",
@@ -457,6 +482,9 @@ fn blueprint(data: &ReportData) -> Blueprint {
                 .into(),
             TextDocumentView::new("Fit")
                 .with_origin("/tables/fit")
+                .into(),
+            TextDocumentView::new("Structure")
+                .with_origin("/tables/structure")
                 .into(),
             TextDocumentView::new("Gains")
                 .with_origin("/tables/gains")

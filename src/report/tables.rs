@@ -435,3 +435,41 @@ pub fn fit_line(m: &Models) -> String {
     }
     parts.join("  ")
 }
+
+/// Every structure tried per model (actuator orders, dead times and rate limits; coupling terms)
+/// with its held-out Fit and verdict, as markdown.
+pub fn structure_markdown(m: &Models) -> String {
+    let mut out = String::from(
+        "# Structures tried\n\nCandidates are compared by the held-out Fit on the halves of each maneuver; \
+         the simplest within 1 point of the best is kept (actuators), a term is added when it gains more than 1 point.\n",
+    );
+    for me in m
+        .models
+        .iter()
+        .filter(|me| !me.candidates.is_empty() || me.notes.iter().any(|n| n.contains(" dropped: ")))
+    {
+        out.push_str(&format!(
+            "\n## {}\n\n| candidate | held-out Fit % | kept | verdict |\n|---|---|---|---|\n",
+            me.model
+        ));
+        for c in &me.candidates {
+            out.push_str(&format!(
+                "| {} | {} | {} | {} |\n",
+                c.label,
+                c.heldout_fit
+                    .map(|f| format!("{f:.1}"))
+                    .unwrap_or_else(|| "—".into()),
+                if c.chosen { "**yes**" } else { "" },
+                c.verdict
+            ));
+        }
+        for n in me.notes.iter().filter(|n| {
+            n.contains(" dropped: ")
+                || n.starts_with("terms from")
+                || n.starts_with("structure from")
+        }) {
+            out.push_str(&format!("\n{n}\n"));
+        }
+    }
+    out
+}

@@ -127,6 +127,7 @@ fn the_report_holds_every_part_it_promises() {
         "/tables/fit",
         "/tables/gains",
         "/tables/warnings",
+        "/tables/structure",
     ] {
         has(t, "TextDocument");
     }
