@@ -17,5 +17,6 @@ pub mod pipeline;
 pub mod record;
 pub mod report;
 pub mod sim;
+pub mod survey;
 pub mod tune;
 pub mod vehicle;

@@ -117,6 +117,20 @@ enum Command {
         #[command(flatten)]
         input: InputArgs,
     },
+    /// Many missions: fit each log (or split-bag folder) on its own, in parallel, tabulate the vehicle across them, and flag what changed
+    Survey {
+        /// One mission per argument: an MCAP file, or a folder of split-bag parts
+        #[arg(required = true)]
+        missions: Vec<PathBuf>,
+        /// Topic map (TOML) [default: LoLo's]
+        #[arg(long)]
+        map: Option<PathBuf>,
+        #[command(flatten)]
+        tune: TuneArgs,
+        /// Output folder: survey.csv, survey.md, report.rrd and each mission's fit [default: survey/ beside the first]
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
     /// The whole job: segment, estimate, tune, verify, and write everything into one folder
     Fit {
         #[command(flatten)]
@@ -403,6 +417,12 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             output,
             report,
         } => cmd_fit(&input, &tune, output, &report),
+        Command::Survey {
+            missions,
+            map,
+            tune,
+            output,
+        } => cmd_survey(&missions, map.as_deref(), &tune, output),
         Command::Import {
             what:
                 ImportKind::Csv {
@@ -581,6 +601,55 @@ fn cmd_tune(
         ExitCode::SUCCESS
     } else {
         ExitCode::from(2)
+    })
+}
+
+fn cmd_survey(
+    missions: &[PathBuf],
+    map: Option<&std::path::Path>,
+    tune: &TuneArgs,
+    output: Option<PathBuf>,
+) -> anyhow::Result<ExitCode> {
+    use lolo_id::survey;
+    let started = std::time::Instant::now();
+    let (spec, _) = tune.load()?;
+    for m in missions {
+        if !m.exists() {
+            anyhow::bail!("{}: no such file or folder", m.display());
+        }
+    }
+    let dir = output.unwrap_or_else(|| missions[0].with_file_name("survey"));
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let bar = ProgressBar::new_spinner();
+    bar.set_message(format!(
+        "fitting {} missions on {} cores",
+        missions.len(),
+        rayon::current_num_threads()
+    ));
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    let rows = survey::survey(missions, map, &spec, &dir);
+    bar.finish_and_clear();
+    let changes = survey::changes(&rows);
+    let md = survey::markdown(&rows, &changes);
+    lolo_id::report::write_atomic(&dir.join("survey.csv"), &survey::csv(&rows)?)?;
+    lolo_id::report::write_atomic(&dir.join("survey.md"), md.as_bytes())?;
+    report_rec::write_survey(&rows, &md, &dir.join("report.rrd"))?;
+    print!("{}", survey::table(&rows));
+    for c in &changes {
+        println!("{}", c.describe());
+    }
+    if changes.is_empty() {
+        println!("no key parameter moved by more than 3 σ and 10 % between consecutive missions");
+    }
+    println!(
+        "wrote {} (survey.csv, survey.md, report.rrd, one fit per mission) in {:.2} s",
+        dir.display(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(if rows.iter().any(|r| r.error.is_some()) {
+        ExitCode::from(2)
+    } else {
+        ExitCode::SUCCESS
     })
 }
 

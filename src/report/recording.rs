@@ -588,3 +588,43 @@ pub fn write_report(data: &ReportData, dest: &Destination) -> anyhow::Result<()>
 
 /// The Rerun version the reports are written with (the viewer should match).
 pub const RERUN_VERSION: &str = "0.36.3";
+
+/// The survey's report: every key parameter (value and ±3σ) and the held-out Fits over the
+/// missions (timeline `mission`), and the summary table; written atomically to `file`.
+pub fn write_survey(
+    missions: &[crate::survey::Mission],
+    summary: &str,
+    file: &std::path::Path,
+) -> anyhow::Result<()> {
+    let (rec, storage) = RecordingStreamBuilder::new("lolo-id survey")
+        .memory()
+        .map_err(|e| anyhow::anyhow!("opening the Rerun recording: {e}"))?;
+    for (i, m) in missions.iter().enumerate() {
+        rec.set_time_sequence("mission", i as i64 + 1);
+        for (k, (v, s)) in &m.parameters {
+            let base = format!("/survey/{}", k.replace('.', "/"));
+            rec.log(format!("{base}/value"), &rerun::Scalars::new([*v]))?;
+            rec.log(
+                format!("{base}/minus_3_sigma"),
+                &rerun::Scalars::new([v - 3.0 * s]),
+            )?;
+            rec.log(
+                format!("{base}/plus_3_sigma"),
+                &rerun::Scalars::new([v + 3.0 * s]),
+            )?;
+        }
+        for (k, f) in &m.heldout_fit {
+            rec.log(format!("/survey/fit/{k}"), &rerun::Scalars::new([*f]))?;
+        }
+    }
+    rec.log_static(
+        "/survey/table",
+        &rerun::TextDocument::new(summary.to_string())
+            .with_media_type(rerun::MediaType::markdown()),
+    )?;
+    rec.flush_blocking()?;
+    let bytes = rerun::sink::MemorySinkStorage::concat_memory_sinks_as_bytes(&[&storage])
+        .map_err(|e| anyhow::anyhow!("encoding the Rerun recording: {e}"))?;
+    super::write_atomic(file, &bytes)?;
+    Ok(())
+}

@@ -12,4 +12,5 @@ mod real_logs;
 mod record;
 mod report;
 mod ros2_bags;
+mod survey;
 mod tune;
