@@ -167,18 +167,31 @@ fn fit_pieces(
     Ok((ls, iv))
 }
 
-/// Fit of the simulated output over several pieces (concatenated).
-fn fit_on(st: &dyn Structure, theta: &[f64], ps: &[Piece]) -> Option<f64> {
+/// Fit of the simulated output over several pieces (concatenated), and where the simulation
+/// first diverged (s from the start of its piece), from one simulation of each piece.
+fn simulate_fit(st: &dyn Structure, theta: &[f64], ps: &[Piece]) -> (Option<f64>, Option<f64>) {
     let mut y = Vec::new();
     let mut yhat = Vec::new();
+    let mut diverged = None;
     for p in ps {
         let sim = st.simulate(theta, p);
         let meas = st.measured(p);
         let n = sim.len().min(meas.len());
+        if diverged.is_none() {
+            diverged = sim
+                .iter()
+                .position(|v| !v.is_finite())
+                .map(|k| k as f64 * st.period(p.h));
+        }
         y.extend_from_slice(&meas[..n]);
         yhat.extend_from_slice(&sim[..n]);
     }
-    fit_percent(&y, &yhat)
+    (fit_percent(&y, &yhat), diverged)
+}
+
+/// Fit of the simulated output over several pieces (concatenated).
+fn fit_on(st: &dyn Structure, theta: &[f64], ps: &[Piece]) -> Option<f64> {
+    simulate_fit(st, theta, ps).0
 }
 
 fn mean_std(v: &[f64]) -> (Option<f64>, Option<f64>) {
@@ -462,12 +475,16 @@ fn fit_model(ds: &Dataset, st: &dyn Structure, data: &ModelData, mode: Mode) -> 
     for (est, e) in [(Estimator::LS, Some(&ls)), (Estimator::IV, iv.as_ref())] {
         let Some(e) = e else { continue };
         let folds: Vec<f64> = fold_fits.get(est.as_str()).cloned().unwrap_or_default();
-        // A fold whose simulation diverged scores as a failure: the mean is NaN-free only when
-        // every fold simulated.
+        // A fold whose simulation diverged scores as a failure: no held-out Fit at all.
         let (m, s) = if folds.iter().all(|f| f.is_finite()) {
             mean_std(&folds)
         } else {
-            (Some(f64::NEG_INFINITY), None)
+            (None, None)
+        };
+        let (estimation, diverged_s) = if full {
+            simulate_fit(st, &e.theta, all)
+        } else {
+            (None, None)
         };
         me.results.push(EstimatorResult {
             estimator: est,
@@ -478,17 +495,12 @@ fn fit_model(ds: &Dataset, st: &dyn Structure, data: &ModelData, mode: Mode) -> 
             sigma2: e.sigma2,
             samples: e.n,
             fit: FitScores {
-                estimation: full.then(|| fit_on(st, &e.theta, all)).flatten(),
-                heldout_mean: m.filter(|v| v.is_finite()),
+                estimation,
+                heldout_mean: m,
                 heldout_std: s,
-                heldout_folds: folds
-                    .iter()
-                    .map(|f| if f.is_finite() { *f } else { f64::NAN })
-                    .collect(),
+                heldout_folds: folds,
                 scheme: scheme.clone(),
-                diverged_s: full
-                    .then(|| diverged_at(st, &e.theta, all, ds.h()))
-                    .flatten(),
+                diverged_s,
             },
         });
     }
@@ -521,16 +533,6 @@ fn fit_model(ds: &Dataset, st: &dyn Structure, data: &ModelData, mode: Mode) -> 
         }
     }
     me
-}
-
-/// Where the simulated output first diverged (s from the start of its piece), if it did.
-fn diverged_at(st: &dyn Structure, theta: &[f64], ps: &[Piece], h: f64) -> Option<f64> {
-    ps.iter().find_map(|p| {
-        st.simulate(theta, p)
-            .iter()
-            .position(|v| !v.is_finite())
-            .map(|k| k as f64 * st.period(h))
-    })
 }
 
 /// Keep the simpler unless the richer gains more than this many points of held-out Fit.

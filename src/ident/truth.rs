@@ -28,44 +28,11 @@ fn eigen(a: &DMatrix<f64>) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// Unit-step response at `t` s of δ̈ = ω_n²(1 − δ) − 2ζω_n δ̇ from rest (Ogata §5-3).
-fn second_order_step(wn: f64, zeta: f64, t: f64) -> f64 {
-    if (zeta - 1.0).abs() < 1e-6 {
-        1.0 - (-wn * t).exp() * (1.0 + wn * t)
-    } else if zeta < 1.0 {
-        let wd = wn * (1.0 - zeta * zeta).sqrt();
-        let c = zeta / (1.0 - zeta * zeta).sqrt();
-        1.0 - (-zeta * wn * t).exp() * ((wd * t).cos() + c * (wd * t).sin())
-    } else {
-        let r = (zeta * zeta - 1.0).sqrt();
-        let (s1, s2) = (-wn * (zeta - r), -wn * (zeta + r));
-        1.0 - (s2 * (s1 * t).exp() - s1 * (s2 * t).exp()) / (s2 - s1)
-    }
-}
-
-/// Time in s at which a second-order servo's unit step first reaches 1 − e⁻¹ (63.2 %): its
-/// analytic step response scanned in steps of 10⁻³/ω_n, the crossing refined by bisection.
+/// Time in s at which a second-order servo's unit step first reaches 1 − e⁻¹ (63.2 %): the same
+/// computation as the estimated servos' (`linear::t63_second_order`), from ω_n and ζ.
 pub fn servo_t63_s(wn_rad_s: f64, zeta: f64) -> f64 {
-    let level = 1.0 - (-1.0f64).exp();
-    let y = |t: f64| second_order_step(wn_rad_s, zeta, t);
-    let dt = 1e-3 / wn_rad_s;
-    let mut hi = dt;
-    while y(hi) < level {
-        if hi > 1e4 / wn_rad_s {
-            return f64::NAN;
-        }
-        hi += dt;
-    }
-    let mut lo = hi - dt;
-    for _ in 0..60 {
-        let mid = 0.5 * (lo + hi);
-        if y(mid) < level {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    0.5 * (lo + hi)
+    crate::ident::linear::t63_second_order(-2.0 * zeta * wn_rad_s, wn_rad_s * wn_rad_s)
+        .unwrap_or(f64::NAN)
 }
 
 impl Truth {
