@@ -502,21 +502,31 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 spec,
                 seed,
             };
-            let rows = lolo_id::evaluate::evaluate(&opts, |s| eprintln!("evaluate: {s}"))?;
-            let table = lolo_id::evaluate::table(&rows);
-            print!("{table}");
+            let ev = lolo_id::evaluate::evaluate(&opts, |s| eprintln!("evaluate: {s}"))?;
+            let rows = &ev.cases;
+            let table = lolo_id::evaluate::table(rows);
+            let laws_table = lolo_id::evaluate::laws::table(&ev.laws);
+            print!("{table}\n{laws_table}");
+            rep::write_atomic(&output.join("evaluate.csv"), &lolo_id::evaluate::csv(rows)?)?;
             rep::write_atomic(
-                &output.join("evaluate.csv"),
-                &lolo_id::evaluate::csv(&rows)?,
+                &output.join("laws.csv"),
+                &lolo_id::evaluate::laws::csv(&ev.laws)?,
             )?;
+            let step_note = ev
+                .saturating_step
+                .as_deref()
+                .map(|s| format!("Cases 1 and 2 fly the speed step {s}; its reference is the design's linear response without output limits.\n\n"))
+                .unwrap_or_default();
             let md = format!(
                 "# Evaluation cases\n\nProduced by `lolo-id evaluate --cases {cases} --seed {seed}` (lolo-id {}).\n\n\
                  nISE = ∫(y − y_ref)²dt / ∫(y_ref − r)²dt of the reference step on the changed truth vehicle against the\n\
-                 design's reference response (the auto-tuned design on the changed vehicle's identified linear model).\n\n{table}",
+                 design's reference response (the auto-tuned design on the changed vehicle's identified linear model).\n\n{step_note}{table}\n\
+                 # Control laws\n\nOn the nominal vehicle's truth with the gains its fit designed; nISE against the design's\n\
+                 response at its design speed (linear models, rudders only, fixed gains).\n\n{laws_table}",
                 env!("CARGO_PKG_VERSION")
             );
             rep::write_atomic(&output.join("results.md"), md.as_bytes())?;
-            let extra: Vec<report_rec::ExtraStep> = rows
+            let mut extra: Vec<report_rec::ExtraStep> = rows
                 .iter()
                 .flat_map(|r| {
                     r.responses
@@ -528,6 +538,16 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                         })
                 })
                 .collect();
+            extra.extend(ev.laws.rows.iter().map(|r| report_rec::ExtraStep {
+                group: format!(
+                    "laws/{}/{}/{:.2}",
+                    r.study.replace([' ', '°'], "_"),
+                    r.lp,
+                    r.speed_m_s
+                ),
+                label: r.variant.replace([' ', '(', ')', '+'], "_"),
+                response: &r.response,
+            }));
             let data = report_rec::ReportData {
                 title: format!("lolo-id evaluate --cases {cases}"),
                 extra_steps: extra,
@@ -543,8 +563,9 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             );
             let missed = rows
                 .iter()
-                .filter(|r| !r.verdict.starts_with("met"))
-                .count();
+                .filter(|r| !r.verdict.starts_with("met") && !r.verdict.starts_with("shown"))
+                .count()
+                + ev.laws.findings.iter().filter(|f| !f.holds).count();
             Ok(if missed == 0 {
                 ExitCode::SUCCESS
             } else {

@@ -122,9 +122,14 @@ fn gains_for(file: Option<&Path>, scenario: &Scenario) -> anyhow::Result<GainSet
 /// its own vehicle, so that a log carries them.
 pub fn limits(params: &Params) -> BTreeMap<String, String> {
     let p = &params.propeller;
+    // Without saturation every command is followed: no limit (written `inf`).
+    let (min_rpm, max_rpm) = match p.saturation {
+        true => (p.min_rpm(), p.max_rpm),
+        false => (f64::NEG_INFINITY, f64::INFINITY),
+    };
     map(&[
-        ("max_rpm", p.max_rpm.to_string()),
-        ("min_rpm", p.min_rpm().to_string()),
+        ("max_rpm", max_rpm.to_string()),
+        ("min_rpm", min_rpm.to_string()),
         ("fin_limit_deg", params.servo.limit_deg.to_string()),
         ("fin_rate_deg_s", params.servo.rate_limit_deg_s.to_string()),
         ("propellers", p.count.to_string()),

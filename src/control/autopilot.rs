@@ -4,9 +4,14 @@
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+use super::laws::{
+    Allocated, Allocation, HeadingAllocation, Law, Linearising, PitchLinearising, Schedule,
+    SpeedLinearising,
+};
 use super::pid::{Pid, PidGains, Prefilter};
 use super::ControlError;
 use crate::vehicle::dynamics::wrap_angle;
+use crate::vehicle::Command;
 
 /// The nominal gain set for the nominal vehicle.
 pub const NOMINAL_GAINS_TOML: &str = include_str!("nominal_gains.toml");
@@ -24,6 +29,15 @@ pub struct GainSet {
     pub pitch: PidGains,
     pub depth: PidGains,
     pub heading: PidGains,
+    /// Gain scheduling of the fin loops over the measured speed; none: fixed gains.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub schedule: Option<Schedule>,
+    /// Heading by rudders and/or the propeller difference; none: rudders only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heading_allocation: Option<HeadingAllocation>,
+    /// The parameters of the loops whose `law` is `feedback_linearised`.
+    #[serde(default, skip_serializing_if = "Linearising::is_empty")]
+    pub feedback_linearisation: Linearising,
 }
 
 impl GainSet {
@@ -59,6 +73,11 @@ impl GainSet {
             pitch: take("pitch", p.pitch, base.pitch),
             depth: take("depth", p.depth, base.depth),
             heading: take("heading", p.heading, base.heading),
+            schedule: p.schedule.or(base.schedule),
+            heading_allocation: p.heading_allocation.or(base.heading_allocation),
+            feedback_linearisation: p
+                .feedback_linearisation
+                .unwrap_or(base.feedback_linearisation),
         };
         g.validate(origin)?;
         Ok((g, missing))
@@ -86,6 +105,7 @@ impl GainSet {
             output_min: -1.0,
             output_max: 1.0,
             setpoint_weight: 1.0,
+            law: Law::Pid,
         };
         GainSet {
             name: String::new(),
@@ -94,6 +114,9 @@ impl GainSet {
             pitch: z,
             depth: z,
             heading: z,
+            schedule: None,
+            heading_allocation: None,
+            feedback_linearisation: Linearising::default(),
         }
     }
 
@@ -104,16 +127,11 @@ impl GainSet {
             ("depth", &self.depth),
             ("heading", &self.heading),
         ] {
-            let vals = [
-                p.kp,
-                p.ki,
-                p.kd,
-                p.tf_s,
-                p.output_min,
-                p.output_max,
-                p.setpoint_weight,
-            ];
-            if !vals.iter().all(|v| v.is_finite()) || p.output_min >= p.output_max || p.tf_s < 0.0 {
+            let vals = [p.kp, p.ki, p.kd, p.tf_s, p.setpoint_weight];
+            // A limit may be infinite: a vehicle without that saturation has no clamp either.
+            let limits_ok =
+                !p.output_min.is_nan() && !p.output_max.is_nan() && p.output_min < p.output_max;
+            if !vals.iter().all(|v| v.is_finite()) || !limits_ok || p.tf_s < 0.0 {
                 return Err(ControlError::Invalid {
                     origin: origin.into(),
                     key: name.into(),
@@ -121,6 +139,7 @@ impl GainSet {
                 });
             }
         }
+        self.validate_laws(origin)?;
         if !self.speed_feedforward_rpm_per_m_s.is_finite() {
             return Err(ControlError::Invalid {
                 origin: origin.into(),
@@ -129,6 +148,66 @@ impl GainSet {
             });
         }
         Ok(())
+    }
+
+    fn validate_laws(&self, origin: &str) -> Result<(), ControlError> {
+        let bad = |key: &str, why: String| ControlError::Invalid {
+            origin: origin.into(),
+            key: key.into(),
+            why,
+        };
+        let fl = &self.feedback_linearisation;
+        let needs = |name: &str, law: Law, has: bool| {
+            if law == Law::FeedbackLinearised && !has {
+                Err(bad(
+                    &format!("{name}.law"),
+                    format!(
+                        "is feedback_linearised but [feedback_linearisation.{name}] is missing"
+                    ),
+                ))
+            } else {
+                Ok(())
+            }
+        };
+        needs("speed", self.speed.law, fl.speed.is_some())?;
+        needs("pitch", self.pitch.law, fl.pitch.is_some())?;
+        for (name, law) in [("depth", self.depth.law), ("heading", self.heading.law)] {
+            if !law.is_pid() {
+                return Err(bad(
+                    &format!("{name}.law"),
+                    "feedback linearisation is available for the speed and pitch loops only".into(),
+                ));
+            }
+        }
+        if let Some(s) = &fl.speed {
+            s.validate()
+                .map_err(|w| bad("feedback_linearisation.speed", w))?;
+        }
+        if let Some(p) = &fl.pitch {
+            p.validate()
+                .map_err(|w| bad("feedback_linearisation.pitch", w))?;
+        }
+        if let Some(s) = &self.schedule {
+            s.validate().map_err(|w| bad("schedule", w))?;
+        }
+        if let Some(a) = &self.heading_allocation {
+            a.validate().map_err(|w| bad("heading_allocation", w))?;
+        }
+        Ok(())
+    }
+
+    /// The same gains with every output limit removed: the design's linear loops, for the
+    /// reference response of a step that saturates.
+    pub fn unclamped(&self) -> GainSet {
+        let mut g = self.clone();
+        for p in [&mut g.speed, &mut g.pitch, &mut g.depth, &mut g.heading] {
+            p.output_min = f64::NEG_INFINITY;
+            p.output_max = f64::INFINITY;
+        }
+        if let Some(a) = &mut g.heading_allocation {
+            a.rudder_limit_rad = f64::INFINITY;
+        }
+        g
     }
 
     /// A gain set file, the loops it lacks taken from the nominal set (their names returned).
@@ -151,6 +230,13 @@ impl GainSet {
             pitch: has("pitch").then_some(self.pitch),
             depth: has("depth").then_some(self.depth),
             heading: has("heading").then_some(self.heading),
+            schedule: self.schedule,
+            heading_allocation: self.heading_allocation.filter(|_| has("heading")),
+            feedback_linearisation: Some(Linearising {
+                speed: self.feedback_linearisation.speed.filter(|_| has("speed")),
+                pitch: self.feedback_linearisation.pitch.filter(|_| has("pitch")),
+            })
+            .filter(|l| !l.is_empty()),
         };
         toml::to_string(&p).unwrap_or_default()
     }
@@ -172,6 +258,12 @@ struct PartialGainSet {
     depth: Option<PidGains>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     heading: Option<PidGains>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    schedule: Option<Schedule>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    heading_allocation: Option<HeadingAllocation>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    feedback_linearisation: Option<Linearising>,
 }
 
 /// What the controller measures (NED/FRD, rad).
@@ -185,25 +277,47 @@ pub struct Feedback {
     pub r: f64,
 }
 
-/// Speed PI with feedforward: RPM command for both propellers.
+/// Speed: PI with feedforward, or feedback linearisation of the surge model; RPM for both
+/// propellers.
 #[derive(Debug, Clone)]
 pub struct SpeedLoop {
     pid: Pid,
     ff: f64,
     pre: Prefilter,
+    linearising: Option<SpeedLinearising>,
+    rpm_limits: (f64, f64),
 }
 
 impl SpeedLoop {
     pub fn new(g: &GainSet) -> SpeedLoop {
+        let linearising = g
+            .feedback_linearisation
+            .speed
+            .filter(|_| g.speed.law == Law::FeedbackLinearised);
+        let pid = match linearising {
+            Some(l) => Pid::new(PidGains {
+                kp: l.kp,
+                ki: l.ki,
+                kd: 0.0,
+                setpoint_weight: l.setpoint_weight,
+                ..g.speed
+            }),
+            None => Pid::new(g.speed),
+        };
         SpeedLoop {
-            pid: Pid::new(g.speed),
+            pid,
             ff: g.speed_feedforward_rpm_per_m_s,
             pre: Prefilter::default(),
+            linearising,
+            rpm_limits: (g.speed.output_min, g.speed.output_max),
         }
     }
     /// The feedforward acts on the reference itself, the PI on the prefiltered one: together
     /// the setpoint-weighted PI with feedforward, u = ff·r + K_p(b·r − u) + K_i∫(r − u).
     pub fn update(&mut self, u_ref: f64, fb: &Feedback, dt: f64) -> f64 {
+        if let Some(l) = self.linearising {
+            return self.linearised(&l, u_ref, fb, dt);
+        }
         let r_f = self.pre.apply(&self.pid.gains, u_ref, dt, |a, b| a - b);
         let ff = self.ff * u_ref;
         let mut g = self.pid.gains;
@@ -217,29 +331,77 @@ impl SpeedLoop {
         self.pid.gains = g;
         out
     }
+
+    /// v = K_p·e + K_i·∫e on u̇ = v, then |n|n = (v − drag)/θ3; the PI's limits are the
+    /// accelerations the RPM limits allow at this speed, so its integrator stops where they do.
+    fn linearised(&mut self, l: &SpeedLinearising, u_ref: f64, fb: &Feedback, dt: f64) -> f64 {
+        let (lo, hi) = self.rpm_limits;
+        let r_f = self.pre.apply(&self.pid.gains, u_ref, dt, |a, b| a - b);
+        let g = &mut self.pid.gains;
+        g.output_min = l.acceleration(lo, fb.u);
+        g.output_max = l.acceleration(hi, fb.u);
+        let v = self.pid.update(r_f - fb.u, fb.u, dt);
+        l.rpm(v, fb.u).clamp(lo, hi)
+    }
 }
 
 /// Depth cascade (seed 2.5.3): outer PI z → θ_ref (limited by the depth loop's output limits),
-/// inner PID θ → δe with the gyro's q as the derivative.
+/// inner PID θ → δe with the gyro's q as the derivative (or the feedback-linearised pitch law);
+/// both scheduled over the measured speed when the gain set says so.
 #[derive(Debug, Clone)]
 pub struct DepthLoop {
     outer: Pid,
     inner: Pid,
     outer_pre: Prefilter,
     inner_pre: Prefilter,
+    base_outer: PidGains,
+    base_inner: PidGains,
+    schedule: Option<Schedule>,
+    linearising: Option<PitchLinearising>,
 }
 
 impl DepthLoop {
     pub fn new(g: &GainSet) -> DepthLoop {
+        let linearising = g
+            .feedback_linearisation
+            .pitch
+            .filter(|_| g.pitch.law == Law::FeedbackLinearised);
+        let inner = match linearising {
+            Some(l) => PidGains {
+                kp: l.kp,
+                ki: l.ki,
+                kd: l.kd,
+                setpoint_weight: l.setpoint_weight,
+                ..g.pitch
+            },
+            None => g.pitch,
+        };
         DepthLoop {
             outer: Pid::new(g.depth),
-            inner: Pid::new(g.pitch),
+            inner: Pid::new(inner),
             outer_pre: Prefilter::default(),
             inner_pre: Prefilter::default(),
+            base_outer: g.depth,
+            base_inner: inner,
+            schedule: g.schedule,
+            linearising,
         }
     }
+
+    /// Scales the gains for the measured speed: pitch × (u0/u)², depth × (u0/u) (none for
+    /// the linearised pitch law, which divides by u² itself). Returns the pitch factor.
+    fn schedule_for(&mut self, u: f64) -> f64 {
+        let f = self.schedule.map(|s| s.fin_factor(u)).unwrap_or(1.0);
+        self.outer.gains = scaled(&self.base_outer, f.sqrt());
+        if self.linearising.is_none() {
+            self.inner.gains = scaled(&self.base_inner, f);
+        }
+        f
+    }
+
     /// θ_ref = −(K_z e_z + K_zi ∫e_z): deeper (e_z > 0) asks for nose down (θ < 0).
     pub fn pitch_reference(&mut self, z_ref: f64, fb: &Feedback, dt: f64) -> f64 {
+        self.schedule_for(fb.u);
         // The depth gains are stated for θ_ref = −PID(e_z): flip the sign through the limits.
         let g = self.outer.gains;
         let mut flipped = g;
@@ -252,22 +414,54 @@ impl DepthLoop {
         out
     }
     pub fn elevator(&mut self, theta_ref: f64, fb: &Feedback, dt: f64) -> f64 {
+        self.schedule_for(fb.u);
         let t_f = self
             .inner_pre
             .apply(&self.inner.gains, theta_ref, dt, |a, b| a - b);
-        self.inner.update_with_rate(t_f - fb.theta, fb.q, dt)
+        match self.linearising {
+            Some(l) => self.linearised(&l, t_f, fb, dt),
+            None => self.inner.update_with_rate(t_f - fb.theta, fb.q, dt),
+        }
     }
+
+    /// v = K_p·e + K_i·∫e − K_d·q on θ̈ = v, then δe = (v − cancelled)/(θ4·u²); the PID's
+    /// limits are the accelerations the fin limits allow here.
+    fn linearised(&mut self, l: &PitchLinearising, t_f: f64, fb: &Feedback, dt: f64) -> f64 {
+        let (lo, hi) = (self.base_inner.output_min, self.base_inner.output_max);
+        let c = l.cancelled(fb.q, fb.theta);
+        let b = l.authority(fb.u);
+        let (a1, a2) = (c + b * lo, c + b * hi);
+        self.inner.gains.output_min = a1.min(a2);
+        self.inner.gains.output_max = a1.max(a2);
+        let v = self.inner.update_with_rate(t_f - fb.theta, fb.q, dt);
+        ((v - c) / b).clamp(lo, hi)
+    }
+
     pub fn update(&mut self, z_ref: f64, fb: &Feedback, dt: f64) -> f64 {
         let theta_ref = self.pitch_reference(z_ref, fb, dt);
         self.elevator(theta_ref, fb, dt)
     }
 }
 
-/// Heading PID with the error wrapped to (−π, π] and the yaw rate r as the derivative.
+fn scaled(g: &PidGains, f: f64) -> PidGains {
+    PidGains {
+        kp: g.kp * f,
+        ki: g.ki * f,
+        kd: g.kd * f,
+        ..*g
+    }
+}
+
+/// Heading PID with the error wrapped to (−π, π] and the yaw rate r as the derivative; its
+/// output goes to the rudders (scheduled over speed when the gain set says so) or through the
+/// heading allocation to the rudders and the propeller difference.
 #[derive(Debug, Clone)]
 pub struct HeadingLoop {
     pid: Pid,
     pre: Prefilter,
+    base: PidGains,
+    schedule: Option<Schedule>,
+    allocation: Option<HeadingAllocation>,
 }
 
 impl HeadingLoop {
@@ -275,14 +469,125 @@ impl HeadingLoop {
         HeadingLoop {
             pid: Pid::new(g.heading),
             pre: Prefilter::default(),
+            base: g.heading,
+            schedule: g.schedule,
+            allocation: g.heading_allocation,
         }
     }
-    pub fn update(&mut self, psi_ref: f64, fb: &Feedback, dt: f64) -> f64 {
+
+    /// The PID's output: a rudder angle (at the design speed, when allocated), rad.
+    fn demand(&mut self, psi_ref: f64, fb: &Feedback, dt: f64) -> f64 {
         let psi_f = self
             .pre
             .apply(&self.pid.gains, psi_ref, dt, |a, b| wrap_angle(a - b));
         self.pid
             .update_with_rate(wrap_angle(psi_f - fb.psi), fb.r, dt)
+    }
+
+    /// The rudder command alone (no allocation; scheduled if the gain set says so).
+    pub fn update(&mut self, psi_ref: f64, fb: &Feedback, dt: f64) -> f64 {
+        let f = self.schedule.map(|s| s.fin_factor(fb.u)).unwrap_or(1.0);
+        self.pid.gains = scaled(&self.base, f);
+        self.demand(psi_ref, fb, dt)
+    }
+
+    /// Rudder angle and Δn with the propellers at `n` RPM within [min_rpm, max_rpm].
+    pub fn allocated(
+        &mut self,
+        psi_ref: f64,
+        fb: &Feedback,
+        n: f64,
+        rpm_limits: (f64, f64),
+        dt: f64,
+    ) -> Allocated {
+        match self.allocation {
+            Some(a) if a.mode != Allocation::Rudder => {
+                let dv = self.demand(psi_ref, fb, dt);
+                let room = a.dn_room(n, rpm_limits.0, rpm_limits.1);
+                a.allocate(dv, fb.u, n, room)
+            }
+            _ => Allocated {
+                rudder_rad: self.update(psi_ref, fb, dt),
+                ..Allocated::default()
+            },
+        }
+    }
+}
+
+/// The references the autopilot follows (SI, NED; rad).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct References {
+    pub u: f64,
+    pub z: f64,
+    pub psi: f64,
+    /// A pitch reference that replaces the depth loop's (the inner loop tested alone).
+    pub theta: Option<f64>,
+}
+
+/// One step of the autopilot: the command and how it came about.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct AutopilotOutput {
+    pub command: Command,
+    /// The speed loop's common RPM (before Δn).
+    pub common_rpm: f64,
+    pub allocation: Allocated,
+    pub theta_ref: f64,
+    /// The factor the schedule applied to the pitch and heading gains (1 unscheduled).
+    pub fin_gain_factor: f64,
+}
+
+/// Every loop of the vehicle together (METHOD.md §5): speed, the depth cascade (or a pitch
+/// reference), heading with its allocation, at one control rate.
+#[derive(Debug, Clone)]
+pub struct Autopilot {
+    pub speed: SpeedLoop,
+    pub depth: DepthLoop,
+    pub heading: HeadingLoop,
+    rpm_limits: (f64, f64),
+    schedule: Option<Schedule>,
+}
+
+impl Autopilot {
+    pub fn new(g: &GainSet) -> Autopilot {
+        Autopilot {
+            speed: SpeedLoop::new(g),
+            depth: DepthLoop::new(g),
+            heading: HeadingLoop::new(g),
+            rpm_limits: (g.speed.output_min, g.speed.output_max),
+            schedule: g.schedule,
+        }
+    }
+
+    /// The command for the references; `held_rpm` replaces the speed loop's (open-loop
+    /// propellers, as the maneuvers fly them).
+    pub fn update(
+        &mut self,
+        r: &References,
+        fb: &Feedback,
+        held_rpm: Option<f64>,
+        dt: f64,
+    ) -> AutopilotOutput {
+        let common = self.speed.update(r.u, fb, dt);
+        let n = held_rpm.unwrap_or(common);
+        let theta_ref = match r.theta {
+            Some(t) => t,
+            None => self.depth.pitch_reference(r.z, fb, dt),
+        };
+        let elevator_rad = self.depth.elevator(theta_ref, fb, dt);
+        let a = self.heading.allocated(r.psi, fb, n, self.rpm_limits, dt);
+        let (lo, hi) = self.rpm_limits;
+        AutopilotOutput {
+            command: Command {
+                n1_rpm: (n + a.dn_rpm).clamp(lo, hi),
+                n2_rpm: (n - a.dn_rpm).clamp(lo, hi),
+                rudder_rad: a.rudder_rad,
+                elevator_rad,
+            },
+            common_rpm: n,
+            allocation: a,
+            theta_ref,
+            fin_gain_factor: self.schedule.map(|s| s.fin_factor(fb.u)).unwrap_or(1.0),
+        }
     }
 }
 
@@ -298,6 +603,68 @@ mod tests {
             "+δe pitches the nose down: pitch gains are negative"
         );
         assert!(g.heading.kp > 0.0);
+    }
+
+    /// The feedback-linearised pitch law on a vehicle that is exactly its pitch model
+    /// (q̇ = θ1q + θ2|q|q + θ3 sinθ + θ4u²δe + θ5, θ̇ = q, ideal elevator) makes the step the
+    /// design's ω²/(s² + 2ζωs + ω²) at every speed: for ζ = 1, 1 − (1 + ωt)e^(−ωt).
+    #[test]
+    fn the_linearised_pitch_law_gives_the_design_response_at_every_speed() {
+        let (w, z, a) = (0.6_f64, 1.0_f64, 1.0_f64);
+        let l = PitchLinearising {
+            th1: -0.6,
+            th2: -1.4,
+            th3: -0.18,
+            th4: -0.12,
+            th5: 0.002,
+            min_speed_m_s: 0.5,
+            kp: (1.0 + 2.0 * z * a) * w * w,
+            ki: a * w.powi(3),
+            kd: (a + 2.0 * z) * w,
+            setpoint_weight: 1.0 / (1.0 + 2.0 * z * a),
+        };
+        let mut g = GainSet::nominal();
+        g.pitch.law = Law::FeedbackLinearised;
+        g.pitch.output_min = -10.0;
+        g.pitch.output_max = 10.0;
+        g.feedback_linearisation.pitch = Some(l);
+        for u in [0.8, 1.5, 2.0] {
+            let mut d = DepthLoop::new(&g);
+            let (mut theta, mut q) = (0.0_f64, 0.0_f64);
+            // The trim before the step: θ = 0, q = 0 needs δe = −θ5/(θ4u²).
+            let dt = 0.001;
+            let step = 0.05;
+            let mut worst: f64 = 0.0;
+            // Held at 0 before the step (the reference prefilter starts where it is).
+            d.elevator(
+                0.0,
+                &Feedback {
+                    u,
+                    ..Feedback::default()
+                },
+                dt,
+            );
+            for k in 0..(30.0 / dt) as usize {
+                let t = k as f64 * dt;
+                let fb = Feedback {
+                    u,
+                    theta,
+                    q,
+                    ..Feedback::default()
+                };
+                let de = d.elevator(step, &fb, dt);
+                let qd = l.th1 * q
+                    + l.th2 * q.abs() * q
+                    + l.th3 * theta.sin()
+                    + l.th4 * u * u * de
+                    + l.th5;
+                q += qd * dt;
+                theta += q * dt;
+                let want = step * (1.0 - (1.0 + w * (t + dt)) * (-w * (t + dt)).exp());
+                worst = worst.max((theta - want).abs());
+            }
+            assert!(worst < 0.01 * step, "u {u}: largest deviation {worst} rad");
+        }
     }
 
     #[test]

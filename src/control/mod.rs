@@ -1,9 +1,13 @@
-//! The controllers the vehicle runs: PID, the depth cascade, heading and speed loops, gain sets.
+//! The controllers the vehicle runs: PID, the depth cascade, heading and speed loops, gain
+//! scheduling, heading allocation (differential drive), feedback linearisation, gain sets.
 
 pub mod autopilot;
+pub mod laws;
 pub mod pid;
 
-pub use autopilot::{DepthLoop, Feedback, GainSet, HeadingLoop, SpeedLoop};
+pub use autopilot::{
+    Autopilot, AutopilotOutput, DepthLoop, Feedback, GainSet, HeadingLoop, References, SpeedLoop,
+};
 pub use pid::{Pid, PidGains};
 
 #[derive(Debug, thiserror::Error)]

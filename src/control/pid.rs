@@ -5,6 +5,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::laws::Law;
+
 /// Gains and limits of one PID loop.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -25,6 +27,9 @@ pub struct PidGains {
     /// T = K_p/K_i, which is the same closed loop and lets angles wrap.
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub setpoint_weight: f64,
+    /// The law the loop runs: this PID, or feedback linearisation (speed and pitch loops).
+    #[serde(default, skip_serializing_if = "Law::is_pid")]
+    pub law: Law,
 }
 
 fn one() -> f64 {
@@ -140,6 +145,7 @@ mod tests {
             output_min: -1.0,
             output_max: 1.0,
             setpoint_weight: 1.0,
+            law: Law::Pid,
         }
     }
 

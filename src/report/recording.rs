@@ -324,7 +324,8 @@ fn log_response(
     r: &Response,
 ) -> anyhow::Result<()> {
     let base = format!("/steps/{group}");
-    let scale = if group.ends_with("heading") {
+    let is = |name: &str| group.split('/').any(|p| p == name);
+    let scale = if is("heading") || is("pitch") {
         180.0 / std::f64::consts::PI
     } else {
         1.0
@@ -334,15 +335,33 @@ fn log_response(
     let c: Vec<f64> = r
         .command
         .iter()
-        .map(|v| {
-            if group.ends_with("speed") {
-                *v
-            } else {
-                v.to_degrees()
-            }
-        })
+        .map(|v| if is("speed") { *v } else { v.to_degrees() })
         .collect();
     step_series(rec, &format!("{base}/command/{label}"), &r.t_s, &c)?;
+    // How the autopilot got there: the heading allocation and the schedule, where they acted.
+    if r.dn_rpm.iter().any(|v| *v != 0.0) {
+        let deg: Vec<f64> = r.rudder_rad.iter().map(|v| v.to_degrees()).collect();
+        step_series(
+            rec,
+            &format!("{base}/allocation/rudder_deg/{label}"),
+            &r.t_s,
+            &deg,
+        )?;
+        step_series(
+            rec,
+            &format!("{base}/allocation/dn_rpm/{label}"),
+            &r.t_s,
+            &r.dn_rpm,
+        )?;
+    }
+    if r.fin_gain_factor.iter().any(|v| *v != 1.0) {
+        step_series(
+            rec,
+            &format!("{base}/schedule/fin_gain_factor/{label}"),
+            &r.t_s,
+            &r.fin_gain_factor,
+        )?;
+    }
     Ok(())
 }
 
@@ -418,6 +437,10 @@ fn log_tuning(rec: &RecordingStream, t: &TuneResult) -> anyhow::Result<()> {
         md.push_str(&format!("- {src}\n"));
     }
     md.push_str(&format!("\nSchedule: {}\n", t.schedule_law));
+    md.push_str("\n## Laws\n\n");
+    for n in &t.laws.notes {
+        md.push_str(&format!("- {n}\n"));
+    }
     rec.log_static(
         "/tables/gains",
         &rerun::TextDocument::new(md).with_media_type(rerun::MediaType::markdown()),

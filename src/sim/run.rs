@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use super::plan::{ManeuverKind, Plan};
 use super::signal::SignalGenerator;
 use super::SimError;
-use crate::control::{DepthLoop, Feedback, GainSet, HeadingLoop};
+use crate::control::{Autopilot, Feedback, GainSet, References};
 use crate::vehicle::dynamics::ix;
 use crate::vehicle::sensors::{ActuatorFeedback, NavMeasurement, NoiseConfig, Sensors};
 use crate::vehicle::{Command, State, Vehicle};
@@ -139,8 +139,7 @@ pub fn run(
     let mut held_rpm = plan.initial.rpm;
     // The controllers run through the whole plan (no bump at a maneuver change): only their
     // references change.
-    let mut depth = DepthLoop::new(&cfg.gains);
-    let mut heading = HeadingLoop::new(&cfg.gains);
+    let mut autopilot = Autopilot::new(&cfg.gains);
 
     'maneuvers: for (index, m) in plan.maneuvers.iter().enumerate() {
         let index = index as u32;
@@ -275,12 +274,17 @@ pub fn run(
                 let guarded = guard.active.is_some();
 
                 // Commands by maneuver kind (METHOD.md §2's table).
-                let mut c = Command {
-                    n1_rpm: held_rpm,
-                    n2_rpm: held_rpm,
-                    rudder_rad: heading.update(heading_ref, &fb, dt_ctrl),
-                    elevator_rad: depth.update(depth_ref, &fb, dt_ctrl),
+                // The propellers are held open loop (the maneuvers fly RPM, not speed); the
+                // heading allocation may add its Δn around them.
+                let refs = References {
+                    u: fb.u,
+                    z: depth_ref,
+                    psi: heading_ref,
+                    theta: None,
                 };
+                let mut c = autopilot
+                    .update(&refs, &fb, Some(held_rpm), dt_ctrl)
+                    .command;
                 match (m.kind, raw) {
                     (ManeuverKind::Speed, Some(rpm)) if !guarded => {
                         c.n1_rpm = rpm;

@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::control::{DepthLoop, Feedback, GainSet, HeadingLoop, SpeedLoop};
+use crate::control::{Autopilot, Feedback, GainSet, References};
 use crate::vehicle::dynamics::{ix, trim_rpm, FinDelay, State};
 use crate::vehicle::{Command, Vehicle};
 
@@ -77,6 +77,14 @@ pub struct Response {
     pub command_limit: f64,
     /// The command's operating value before the step (the actuator's trim).
     pub command0: f64,
+    /// How the autopilot got there, per sample: the rudder angle (rad), the propeller
+    /// difference Δn (RPM) and the schedule's factor on the fin gains.
+    #[serde(default)]
+    pub rudder_rad: Vec<f64>,
+    #[serde(default)]
+    pub dn_rpm: Vec<f64>,
+    #[serde(default)]
+    pub fin_gain_factor: Vec<f64>,
 }
 
 /// Step-response figures.
@@ -204,9 +212,7 @@ pub fn run_step(
     let rate = 20.0;
     let dt = 1.0 / rate;
     let settle_s = 40.0;
-    let mut speed = SpeedLoop::new(gains);
-    let mut depth = DepthLoop::new(gains);
-    let mut heading = HeadingLoop::new(gains);
+    let mut autopilot = Autopilot::new(gains);
     let fb0 = plant.feedback();
     let (u_ref0, z_ref0, psi_ref0) = (test.start_speed(), fb0.z, fb0.psi);
     let theta_ref0 = fb0.theta;
@@ -221,6 +227,9 @@ pub fn run_step(
             _ => fin_limit,
         },
         command0: 0.0,
+        rudder_rad: vec![],
+        dn_rpm: vec![],
+        fin_gain_factor: vec![],
     };
     let steps_settle = (settle_s * rate) as usize;
     let steps = (test.horizon_s * rate) as usize;
@@ -237,19 +246,16 @@ pub fn run_step(
                 Loop::Pitch => theta_ref += test.amplitude,
             }
         }
-        let rpm = speed.update(u_ref, &fb, dt);
-        let elevator_rad = match test.lp {
-            Loop::Pitch => depth.elevator(theta_ref, &fb, dt),
-            _ => depth.update(z_ref, &fb, dt),
+        let refs = References {
+            u: u_ref,
+            z: z_ref,
+            psi: psi_ref,
+            theta: (test.lp == Loop::Pitch).then_some(theta_ref),
         };
-        let cmd = Command {
-            n1_rpm: rpm,
-            n2_rpm: rpm,
-            rudder_rad: heading.update(psi_ref, &fb, dt),
-            elevator_rad,
-        };
+        let a = autopilot.update(&refs, &fb, None, dt);
+        let cmd = a.command;
         let (y, c) = match test.lp {
-            Loop::Speed => (fb.u, cmd.n1_rpm),
+            Loop::Speed => (fb.u, a.common_rpm),
             Loop::Depth => (fb.z, cmd.elevator_rad),
             Loop::Heading => (fb.psi, cmd.rudder_rad),
             Loop::Pitch => (fb.theta, cmd.elevator_rad),
@@ -262,6 +268,9 @@ pub fn run_step(
             out.t_s.push((k - steps_settle) as f64 * dt);
             out.y.push(y);
             out.command.push(c);
+            out.rudder_rad.push(a.allocation.rudder_rad);
+            out.dn_rpm.push(a.allocation.dn_rpm);
+            out.fin_gain_factor.push(a.fin_gain_factor);
         }
         plant.advance(&cmd, dt);
     }

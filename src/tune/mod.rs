@@ -4,6 +4,7 @@
 
 pub mod auto;
 pub mod design;
+pub mod laws;
 pub mod margins;
 pub mod output;
 pub mod plants;
@@ -115,6 +116,8 @@ pub struct TuneResult {
     pub gains: GainSet,
     pub schedule: Vec<ScheduleRow>,
     pub schedule_law: String,
+    /// The schedule, heading allocation and linearising laws written, and which run.
+    pub laws: laws::LawsDesign,
     pub spec: Spec,
     pub plants: Plants,
 }
@@ -145,6 +148,7 @@ fn to_gains(p: &ParallelPid, min: f64, max: f64, b: f64) -> PidGains {
         output_min: min,
         output_max: max,
         setpoint_weight: b,
+        law: crate::control::laws::Law::Pid,
     }
 }
 
@@ -188,7 +192,7 @@ fn need<'a, T>(
 fn limits_ok(p: &Plants, name: &str, rpm: bool) -> Result<(), String> {
     let l = &p.limits;
     let known = match rpm {
-        true => l.max_rpm > l.min_rpm && l.max_rpm.is_finite(),
+        true => l.max_rpm > l.min_rpm && !l.max_rpm.is_nan(),
         false => l.fin_limit_rad > 0.0 && l.fin_limit_rad.is_finite(),
     };
     match (known, rpm) {
@@ -818,8 +822,11 @@ pub fn tune(models: &Models, spec: &Spec, base: &GainSet) -> TuneResult {
         spec,
         plants: &plants,
     };
-    let (mut loops, mut gains) = design_loops(&cx, base);
+    let mut with_laws = base.clone();
+    let mut laws = laws::design_schedule_and_allocation(&plants, spec, &mut with_laws);
+    let (mut loops, mut gains) = design_loops(&cx, &with_laws);
     gains.name = format!("lolo-id tune of {}", models.source);
+    laws::design_linearising(&plants, spec, &loops, &mut gains, &mut laws);
     let truth = models
         .truth_parameters
         .as_deref()
@@ -844,6 +851,7 @@ pub fn tune(models: &Models, spec: &Spec, base: &GainSet) -> TuneResult {
         gains,
         schedule,
         schedule_law: "fin loops K(u) = K(u0)·(u0/u)² (fin authority ∝ u², seed 2.28); depth K(u) = K(u0)·(u0/u)".into(),
+        laws,
         spec: spec.clone(),
         plants,
     }

@@ -90,6 +90,9 @@ pub fn gains_toml(t: &TuneResult, g: &GainSet, title: &str) -> String {
             }
         }
     }
+    for n in &t.laws.notes {
+        let _ = writeln!(out, "# {n}");
+    }
     out.push('\n');
     out.push_str(&g.to_toml(Some(&t.accepted())));
     out
@@ -107,6 +110,7 @@ struct GainsJson<'a> {
     loops: &'a [super::LoopDesign],
     schedule: &'a [super::ScheduleRow],
     schedule_law: &'a str,
+    laws: &'a super::laws::LawsDesign,
     spec: &'a super::spec::Spec,
     plants: &'a super::plants::Plants,
 }
@@ -163,6 +167,7 @@ pub fn gains_json(t: &TuneResult, models: &Models) -> anyhow::Result<String> {
         loops: &t.loops,
         schedule: &t.schedule,
         schedule_law: &t.schedule_law,
+        laws: &t.laws,
         spec: &t.spec,
         plants: &t.plants,
     };
@@ -179,6 +184,7 @@ pub fn stage(previous: &GainSet, new: &GainSet, f: f64, name: &str) -> GainSet {
         output_min: b.output_min,
         output_max: b.output_max,
         setpoint_weight: a.setpoint_weight + f * (b.setpoint_weight - a.setpoint_weight),
+        law: b.law,
     };
     GainSet {
         name: name.into(),
@@ -188,6 +194,10 @@ pub fn stage(previous: &GainSet, new: &GainSet, f: f64, name: &str) -> GainSet {
         pitch: mix(&previous.pitch, &new.pitch),
         depth: mix(&previous.depth, &new.depth),
         heading: mix(&previous.heading, &new.heading),
+        // The laws and their parameters change at once (a mixture of two inversions is neither).
+        schedule: new.schedule,
+        heading_allocation: new.heading_allocation,
+        feedback_linearisation: new.feedback_linearisation,
     }
 }
 

@@ -117,6 +117,12 @@ pub struct Plants {
     /// The speed range the log's speed maneuvers covered, m/s.
     pub speed_range_m_s: Option<[f64; 2]>,
     pub nonlinear: Nonlinear,
+    /// Number of propellers the log carries (None: not known, taken as two).
+    #[serde(default)]
+    pub propellers: Option<u32>,
+    /// The largest propeller command range the log flew, RPM.
+    #[serde(default)]
+    pub rpm_command_range: Option<[f64; 2]>,
 }
 
 /// What to record to fix a loop's model.
@@ -534,6 +540,8 @@ impl Plants {
             rudder,
             limits: limits(m, spec, rate),
             speed_range_m_s: m.observed.speed_range_m_s,
+            propellers: m.observed.propellers,
+            rpm_command_range: m.observed.rpm_command_range,
             nonlinear: Nonlinear {
                 surge: nl("surge"),
                 pitch: nl("pitch"),

@@ -151,6 +151,25 @@ pub struct Spec {
     pub limits: LimitsTable,
     #[serde(default)]
     pub actuators: GivenActuators,
+    pub laws: LawsSpec,
+}
+
+/// What the autopilot runs beyond one PID per loop (METHOD.md §5.5–5.7). The design writes
+/// every law the models allow into the gain set; these choose which ones run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LawsSpec {
+    pub speed: crate::control::laws::Law,
+    pub pitch: crate::control::laws::Law,
+    pub heading_allocation: crate::control::laws::Allocation,
+    /// The largest propeller difference the allocation may use, RPM, or "auto": a quarter of
+    /// the propeller range (without saturation, half the range the log flew).
+    pub max_dn_rpm: OrAuto,
+    /// The autopilot scales the fin loops' gains with the measured speed.
+    pub schedule: bool,
+    /// Below this speed the feedback-linearised pitch law divides by this speed's square
+    /// instead of u², m/s, or "auto": the lower end of the log's speed range.
+    pub min_speed_m_s: OrAuto,
 }
 
 pub const DEFAULT_SPEC_TOML: &str = include_str!("default_spec.toml");
@@ -238,13 +257,25 @@ impl Spec {
         }
         let l = &self.limits;
         let pos = |v: Option<f64>| v.is_none_or(|v| v > 0.0 && v.is_finite());
-        if !(pos(l.max_rpm)
+        // max_rpm = inf (and min_rpm = -inf): a vehicle without propeller saturation.
+        if !(l.max_rpm.is_none_or(|v| v > 0.0)
             && pos(l.fin_rate_deg_s)
             && l.fin_limit_deg.is_none_or(|v| v > 0.0 && v < 90.0)
-            && l.min_rpm
-                .is_none_or(|v| v.is_finite() && l.max_rpm.is_none_or(|m| v < m)))
+            && l.min_rpm.is_none_or(|v| {
+                !v.is_nan() && v < f64::INFINITY && l.max_rpm.is_none_or(|m| v < m)
+            }))
         {
-            anyhow::bail!("{origin}: [limits] needs max_rpm > 0, min_rpm < max_rpm, 0 < fin_limit_deg < 90, fin_rate_deg_s > 0");
+            anyhow::bail!("{origin}: [limits] needs max_rpm > 0 (inf: no saturation), min_rpm < max_rpm, 0 < fin_limit_deg < 90, fin_rate_deg_s > 0");
+        }
+        let w = &self.laws;
+        if w.max_dn_rpm.value().is_some_and(|v| !(v > 0.0))
+            || w.min_speed_m_s
+                .value()
+                .is_some_and(|v| !(v > 0.0 && v.is_finite()))
+        {
+            anyhow::bail!(
+                "{origin}: [laws] needs max_dn_rpm > 0 and min_speed_m_s > 0 (or \"auto\")"
+            );
         }
         let g = &self.actuators;
         if ![g.propeller_time_constant_s, g.fin_time_constant_s]

@@ -456,6 +456,17 @@ impl Vehicle {
 
     /// One fixed step of classic RK4, then the actuator limits are enforced on the state.
     pub fn step(&self, x: &mut State, cmd: &Command) {
+        let stuck;
+        let cmd = match self.params.servo.rudder_stuck_deg {
+            Some(deg) => {
+                stuck = Command {
+                    rudder_rad: deg.to_radians(),
+                    ..*cmd
+                };
+                &stuck
+            }
+            None => cmd,
+        };
         let h = self.h;
         let k1 = self.derivative(x, cmd);
         let k2 = self.derivative(&(*x + k1 * (0.5 * h)), cmd);

@@ -134,6 +134,9 @@ pub struct Servo {
     pub delay_s: f64,
     pub rate_limit_deg_s: f64,
     pub limit_deg: f64,
+    /// A fault: the rudders stuck at this angle, deg, whatever they are commanded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rudder_stuck_deg: Option<f64>,
 }
 
 /// Which actuator moves a lifting surface.

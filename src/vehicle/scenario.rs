@@ -20,6 +20,7 @@ pub const BUILTIN: &[(&str, &str)] = &[
         include_str!("scenarios/case3-elevator.toml"),
     ),
     ("case4-rudder", include_str!("scenarios/case4-rudder.toml")),
+    ("rudder-stuck", include_str!("scenarios/rudder-stuck.toml")),
     (
         "one-propeller",
         include_str!("scenarios/one-propeller.toml"),
@@ -151,6 +152,9 @@ pub struct ServoChange {
     pub zeta: Option<f64>,
     #[serde(default)]
     pub delay_s: Option<f64>,
+    /// A fault: the rudders stuck at this angle, deg.
+    #[serde(default)]
+    pub rudder_stuck_deg: Option<f64>,
 }
 
 /// How the vehicle flies a built-in plan: its RPM levels scaled (a vehicle whose speed range
@@ -400,6 +404,7 @@ impl Scenario {
             s.wn_rad_s = sc.wn_rad_s.or(s.wn_rad_s);
             s.zeta = sc.zeta.or(s.zeta);
             s.delay_s = sc.delay_s.unwrap_or(s.delay_s);
+            s.rudder_stuck_deg = sc.rudder_stuck_deg.or(s.rudder_stuck_deg);
         }
         p.validate(origin)?;
         Ok(p)
