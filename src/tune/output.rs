@@ -46,7 +46,7 @@ pub fn ros2_params(g: &GainSet, loops: &[&str], title: &str) -> String {
             ("output_max", p.output_max),
             ("setpoint_weight", p.setpoint_weight),
         ] {
-            let _ = writeln!(out, "    {k}: {v:?}");
+            let _ = writeln!(out, "    {k}: {}", yaml_float(v));
         }
         if name == "speed" {
             let _ = writeln!(
@@ -55,8 +55,47 @@ pub fn ros2_params(g: &GainSet, loops: &[&str], title: &str) -> String {
                 g.speed_feedforward_rpm_per_m_s
             );
         }
+        let _ = writeln!(out, "    law: \"{}\"", p.law.as_str());
+        let fl = &g.feedback_linearisation;
+        match name {
+            "speed" => params_of(&mut out, "feedback_linearisation", &fl.speed),
+            "pitch" => params_of(&mut out, "feedback_linearisation", &fl.pitch),
+            "heading" => params_of(&mut out, "allocation", &g.heading_allocation),
+            _ => {}
+        }
+        if name != "speed" {
+            params_of(&mut out, "schedule", &g.schedule);
+        }
     }
     out
+}
+
+/// A number as YAML writes it (∞ is `.inf`, which `ros2 param load` reads as a double).
+fn yaml_float(v: f64) -> String {
+    match v {
+        f64::INFINITY => ".inf".into(),
+        f64::NEG_INFINITY => "-.inf".into(),
+        _ => format!("{v:?}"),
+    }
+}
+
+/// A law's table as dotted ROS 2 parameters (`prefix.key: value`), nothing when it is absent.
+fn params_of<T: Serialize>(out: &mut String, prefix: &str, v: &Option<T>) {
+    let Some(table) = v
+        .as_ref()
+        .and_then(|v| toml::Value::try_from(v).ok())
+        .and_then(|v| v.as_table().cloned())
+    else {
+        return;
+    };
+    for (k, v) in table {
+        let text = match v {
+            toml::Value::String(s) => format!("\"{s}\""),
+            toml::Value::Float(f) => yaml_float(f),
+            other => other.to_string(),
+        };
+        let _ = writeln!(out, "    {prefix}.{k}: {text}");
+    }
 }
 
 /// gains.toml: a header a person reads, then the gain set as `record --gains` reads it.

@@ -7,6 +7,7 @@ mod common;
 mod calibration;
 mod fuzz;
 mod identify;
+mod laws;
 mod mcap_robustness;
 mod real_logs;
 mod record;
