@@ -545,7 +545,11 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     r.lp,
                     r.speed_m_s
                 ),
-                label: r.variant.replace([' ', '(', ')', '+'], "_"),
+                label: r
+                    .variant
+                    .replace(" + ", " and ")
+                    .replace(['(', ')'], "")
+                    .replace(' ', "_"),
                 response: &r.response,
             }));
             let data = report_rec::ReportData {

@@ -535,15 +535,23 @@ fn blueprint(data: &ReportData) -> Blueprint {
                 groups.push(e.group.clone());
             }
         }
-        let views: Vec<rerun::blueprint::ContainerLike> = groups
-            .iter()
-            .map(|g| {
-                TimeSeriesView::new(format!("{g} step"))
-                    .with_origin(format!("/steps/{g}"))
-                    .into()
-            })
-            .collect();
-        tabs.push(Grid::new(views).with_name("Steps").into());
+        // The studies of the control laws get a tab of their own.
+        let views = |laws: bool| -> Vec<rerun::blueprint::ContainerLike> {
+            groups
+                .iter()
+                .filter(|g| g.starts_with("laws/") == laws)
+                .map(|g| {
+                    TimeSeriesView::new(format!("{} step", g.trim_start_matches("laws/")))
+                        .with_origin(format!("/steps/{g}"))
+                        .into()
+                })
+                .collect()
+        };
+        tabs.push(Grid::new(views(false)).with_name("Steps").into());
+        let laws = views(true);
+        if !laws.is_empty() {
+            tabs.push(Grid::new(laws).with_name("Laws").into());
+        }
     }
     if data.dataset.is_some() {
         tabs.push(Spatial3DView::new("Track").with_origin("/world").into());
