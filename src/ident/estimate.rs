@@ -2,6 +2,7 @@
 //! Fit on the estimation data and on held-out data, standard errors and condition numbers.
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 use nalgebra::{DMatrix, DVector};
 
@@ -16,7 +17,7 @@ use super::regression::{
     fit_percent, instrumental_variables, least_squares, Estimate, RegressionError,
 };
 use super::segment::{Segment, Segments};
-use super::structures::{self, Arx, Nonlinear, Piece, Structure, Term};
+use super::structures::{self, Arx, Fitted, Nonlinear, Piece, Structure, Term};
 use super::truth::Truth;
 use crate::sim::ManeuverKind;
 
@@ -246,7 +247,8 @@ struct ModelData<'a> {
     segs: Vec<&'a Segment>,
     /// Maneuvers left out for weak excitation, with why.
     weak: Vec<String>,
-    all: Vec<Piece>,
+    /// Every piece of its maneuvers, shared with the estimate (`ModelEstimate::fitted`).
+    all: Arc<Vec<Piece>>,
     /// Leave-one-maneuver-out splits (train, validation), where there are several maneuvers.
     kfold: Vec<(Vec<Piece>, Vec<Piece>)>,
     /// The halves of each maneuver, both ways.
@@ -287,7 +289,7 @@ impl<'a> ModelData<'a> {
         if let Some(missing) = signals.iter().find(|s| ds.get(**s).is_none()) {
             return Err((weak, format!("the log has no `{}` signal", missing.name())));
         }
-        let all = pieces(ds, &segs, signals, opts, None);
+        let all = Arc::new(pieces(ds, &segs, signals, opts, None));
         if all.is_empty() {
             let e =
                 format!(
@@ -350,6 +352,7 @@ fn empty_estimate(st: &dyn Structure, segs: &[&Segment]) -> ModelEstimate {
         candidates: vec![],
         notes: vec![],
         traces: vec![],
+        fitted: None,
     }
 }
 
@@ -394,7 +397,7 @@ fn fit_model(ds: &Dataset, st: &dyn Structure, data: &ModelData, mode: Mode) -> 
     me.operating_speed_m_s = data.operating_speed_m_s;
     me.notes
         .extend(data.weak.iter().map(|w| format!("left out: {w}")));
-    let all = &data.all;
+    let all: &[Piece] = &data.all;
     let full = mode == Mode::Full;
     // Comparing candidates, the parameters come from the first half (its own first fold).
     let base = match (full, data.halves.first()) {
@@ -510,6 +513,12 @@ fn fit_model(ds: &Dataset, st: &dyn Structure, data: &ModelData, mode: Mode) -> 
         );
     }
     me.chosen = choose(&me.results);
+    if full {
+        me.fitted = Some(Fitted {
+            structure: st.shared(),
+            pieces: Arc::clone(&data.all),
+        });
+    }
     // Traces for the report: the chosen model on all its data, and the fold models on the data
     // each did not see.
     if let Some(r) = me.chosen_result().filter(|_| mode == Mode::Full) {

@@ -121,6 +121,10 @@ pub struct ModelEstimate {
     /// models.json).
     #[serde(skip)]
     pub traces: Vec<Trace>,
+    /// The structure and data of the final fit, for the recursive estimators (not written to
+    /// models.json).
+    #[serde(skip)]
+    pub fitted: Option<super::structures::Fitted>,
 }
 
 /// One structure tried for a model, scored by the held-out Fit of its chosen estimator.

@@ -2,6 +2,7 @@
 //! how to form its regression rows from data, and how to simulate it from measured inputs.
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 use super::dataset::Signal;
 use super::models::Param;
@@ -96,6 +97,57 @@ pub trait Structure {
     fn derived(&self, _theta: &[f64], _cov: &[f64], _h: f64) -> Vec<Param> {
         Vec::new()
     }
+    /// The regression rows of a piece in time order (the same rows as `rows(p, None)`), each
+    /// with its instrument row built causally: the measured state in φ replaced by the state of
+    /// an auxiliary model run one sample at a time from the piece's measured initial state,
+    /// driven by the measured inputs (the recursive IV's instruments, seed Algorithm 1; Ljung
+    /// 1999 §7.6 made causal). `visit` is called once a row and leaves in its `aux` argument
+    /// the parameters the auxiliary model advances with to the next sample. An auxiliary state
+    /// that diverges (not finite, or 10 times the largest measured one so far) restarts from the
+    /// measured state.
+    fn walk_instrumented(&self, p: &Piece, visit: &mut Visit);
+    /// This structure, shared: kept with the estimate it was fitted to.
+    fn shared(&self) -> Arc<dyn Structure + Send + Sync>;
+}
+
+/// What `Structure::walk_instrumented` calls once a regression row: `(t_s, φ, ζ, y, aux)`,
+/// `t_s` the time of the row's target from the piece's start, s.
+pub type Visit<'a> = dyn FnMut(f64, &[f64], &[f64], f64, &mut [f64]) + 'a;
+
+/// The structure a model was finally fitted with and the pieces it was fitted on: what a
+/// recursive estimator replays (kept in memory beside the estimate, not written to
+/// models.json).
+#[derive(Clone)]
+pub struct Fitted {
+    pub structure: Arc<dyn Structure + Send + Sync>,
+    pub pieces: Arc<Vec<Piece>>,
+}
+
+impl std::fmt::Debug for Fitted {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "Fitted {{ structure: {}, pieces: {} }}",
+            self.structure.name(),
+            self.pieces.len()
+        )
+    }
+}
+
+/// Two estimates compare by their values; the data they were fitted on is the same when the
+/// structure and the number of pieces are.
+impl PartialEq for Fitted {
+    fn eq(&self, other: &Fitted) -> bool {
+        self.structure.name() == other.structure.name()
+            && self.structure.equation() == other.structure.equation()
+            && self.pieces.len() == other.pieces.len()
+    }
+}
+
+/// Whether an auxiliary model's state has diverged: not finite, or beyond 10 times the largest
+/// measured magnitude so far (`largest`).
+fn diverged(x: f64, largest: f64) -> bool {
+    !x.is_finite() || x.abs() > 10.0 * largest + 1e-9
 }
 
 fn sq(x: f64) -> f64 {
@@ -119,9 +171,15 @@ fn continuous_rows(
             None => x[k],
         };
         phi.push(row(k, s));
-        y.push((x[k + 1] - x[k - 1]) / (2.0 * p.h));
+        y.push(derivative(x, k, p.h));
     }
     (phi, y)
+}
+
+/// The regression target of a continuous-time structure at sample k (1 ≤ k ≤ n − 2): the
+/// central difference of the low-passed state.
+fn derivative(x: &[f64], k: usize, h: f64) -> f64 {
+    (x[k + 1] - x[k - 1]) / (2.0 * h)
 }
 
 /// One term of a nonlinear model's right-hand side ẋ = Σ θ_i·f_i (seed 2.37): the regressor, its
@@ -411,48 +469,77 @@ impl Nonlinear {
             .sum()
     }
 
+    /// The regression vector φ = [f_1, …, f_p] of one sample, `x` reading each signal: the one
+    /// definition the batch rows, the recursive estimators and an online user share.
+    pub fn regressors(&self, x: &dyn Fn(Signal) -> f64) -> Vec<f64> {
+        self.terms.iter().map(|t| (t.f)(x)).collect()
+    }
+
+    /// φ at sample k of a signal table, with the model's state (and, for pitch, θ) given.
+    fn regressors_at(&self, t: &[&[f64]], k: usize, state: f64, theta: Option<f64>) -> Vec<f64> {
+        let get = |s: Signal| {
+            if s == self.state {
+                state
+            } else if let (true, Some(th)) = (s == S::Theta, theta) {
+                th
+            } else {
+                at(t, s, k)
+            }
+        };
+        self.regressors(&get)
+    }
+
+    /// One step of Heun's method from sample k (inputs held over the step): (state, θ) at k + 1;
+    /// NaN once it diverges (|state| > 1000).
+    fn heun_step(&self, th: &[f64], p: &Piece, raw: &[&[f64]], k: usize, x: f64, theta: f64) -> (f64, f64) {
+        let kin = self.pitch_kinematics();
+        let h = p.h;
+        let f = |x: f64, t: f64| {
+            let get = |s: Signal| {
+                if s == self.state {
+                    x
+                } else if kin && s == S::Theta {
+                    t
+                } else {
+                    at(raw, s, k)
+                }
+            };
+            let td = if kin { pitch_rate(raw, k, x) } else { 0.0 };
+            (self.rate(th, &get), td)
+        };
+        let (a1, b1) = f(x, theta);
+        let (a2, b2) = f(x + h * a1, theta + h * b1);
+        let (x, theta) = (x + 0.5 * h * (a1 + a2), theta + 0.5 * h * (b1 + b2));
+        if !(x.is_finite() && theta.is_finite()) || x.abs() > 1e3 {
+            (f64::NAN, f64::NAN)
+        } else {
+            (x, theta)
+        }
+    }
+
     /// Simulates (state, θ) from the measured initial state, driven by the measured inputs
     /// (Heun's method, inputs held over each step); a diverging simulation turns NaN.
     pub fn simulate_states(&self, th: &[f64], p: &Piece) -> (Vec<f64>, Vec<f64>) {
         let n = p.len();
         let kin = self.pitch_kinematics();
-        let (phi, r) = (p.r(S::Phi), p.r(S::R));
         let raw = p.table(false);
         let mut x = p.f(self.state)[0];
         let mut theta = if kin { p.f(S::Theta)[0] } else { 0.0 };
         let (mut xs, mut ts) = (Vec::with_capacity(n), Vec::with_capacity(n));
-        let h = p.h;
         for k in 0..n {
             xs.push(x);
             ts.push(theta);
-            let f = |x: f64, t: f64| {
-                let get = |s: Signal| {
-                    if s == self.state {
-                        x
-                    } else if kin && s == S::Theta {
-                        t
-                    } else {
-                        at(&raw, s, k)
-                    }
-                };
-                let td = if kin {
-                    x * phi[k].cos() - r[k] * phi[k].sin()
-                } else {
-                    0.0
-                };
-                (self.rate(th, &get), td)
-            };
-            let (a1, b1) = f(x, theta);
-            let (a2, b2) = f(x + h * a1, theta + h * b1);
-            x += 0.5 * h * (a1 + a2);
-            theta += 0.5 * h * (b1 + b2);
-            if !(x.is_finite() && theta.is_finite()) || x.abs() > 1e3 {
-                x = f64::NAN;
-                theta = f64::NAN;
-            }
+            (x, theta) = self.heun_step(th, p, &raw, k, x, theta);
         }
         (xs, ts)
     }
+}
+
+/// θ̇ = q cos φ − r sin φ at sample k with the pitch rate q (seed 2.4), φ and r from the raw
+/// signal table.
+fn pitch_rate(raw: &[&[f64]], k: usize, q: f64) -> f64 {
+    let (phi, r) = (at(raw, S::Phi, k), at(raw, S::R, k));
+    q * phi.cos() - r * phi.sin()
 }
 
 impl Structure for Nonlinear {
@@ -502,31 +589,57 @@ impl Structure for Nonlinear {
     }
     fn rows(&self, p: &Piece, sim: Option<&[f64]>) -> (Vec<Vec<f64>>, Vec<f64>) {
         let kin = self.pitch_kinematics();
-        // With instruments, θ is the simulated one too (sim holds q; θ follows from it).
+        // With instruments, θ is the simulated one too (sim holds q; θ follows from it by
+        // forward Euler).
         let sim_theta = sim.filter(|_| kin).map(|q| {
-            let theta = p.f(S::Theta);
-            let (phi, r) = (p.r(S::Phi), p.r(S::R));
+            let raw = p.table(false);
             let mut t = Vec::with_capacity(q.len());
-            let mut th = theta[0];
+            let mut th = p.f(S::Theta)[0];
             for (k, qk) in q.iter().enumerate() {
                 t.push(th);
-                th += p.h * (qk * phi[k].cos() - r[k] * phi[k].sin());
+                th += p.h * pitch_rate(&raw, k, *qk);
             }
             t
         });
         let filt = p.table(true);
         continuous_rows(p, self.state, sim, |k, x| {
-            let get = |s: Signal| {
-                if s == self.state {
-                    x
-                } else if let (true, Some(t)) = (s == S::Theta, sim_theta.as_ref()) {
-                    t[k]
-                } else {
-                    at(&filt, s, k)
-                }
-            };
-            self.terms.iter().map(|t| (t.f)(&get)).collect()
+            self.regressors_at(&filt, k, x, sim_theta.as_ref().map(|t| t[k]))
         })
+    }
+    fn walk_instrumented(&self, p: &Piece, visit: &mut Visit) {
+        let kin = self.pitch_kinematics();
+        let (filt, raw) = (p.table(true), p.table(false));
+        let x = p.f(self.state);
+        let theta_meas = p.f(S::Theta);
+        let n = x.len();
+        let mut aux = vec![0.0; self.terms.len()];
+        // The auxiliary model's (state, θ) by Heun's method as in `simulate_states`, and θ by
+        // forward Euler of its state as in `rows`; restarted from the measured ones on divergence.
+        let theta0 = if kin { theta_meas.first().copied().unwrap_or(0.0) } else { 0.0 };
+        let (mut xa, mut ta, mut te) = (x.first().copied().unwrap_or(0.0), theta0, theta0);
+        let mut largest = xa.abs();
+        for k in 0..n.saturating_sub(1) {
+            largest = largest.max(x[k].abs());
+            if k >= 1 && k + 1 < n {
+                let theta = kin.then_some(te);
+                let phi = self.regressors_at(&filt, k, x[k], None);
+                let zeta = self.regressors_at(&filt, k, xa, theta);
+                visit(k as f64 * p.h, &phi, &zeta, derivative(x, k, p.h), &mut aux);
+            }
+            if kin {
+                te += p.h * pitch_rate(&raw, k, xa);
+            }
+            (xa, ta) = self.heun_step(&aux, p, &raw, k, xa, ta);
+            if diverged(xa, largest.max(x[k + 1].abs())) || !ta.is_finite() {
+                xa = x[k + 1];
+                if kin {
+                    (ta, te) = (theta_meas[k + 1], theta_meas[k + 1]);
+                }
+            }
+        }
+    }
+    fn shared(&self) -> Arc<dyn Structure + Send + Sync> {
+        Arc::new(self.clone())
     }
     fn simulate(&self, th: &[f64], p: &Piece) -> Vec<f64> {
         let (x, t) = self.simulate_states(th, p);
@@ -543,6 +656,7 @@ impl Structure for Nonlinear {
 
 /// Discrete ARX: y[k+1] = −Σ a_i y[k+1−i] + Σ b_j x[k+1−j] (+ c), on raw samples
 /// (actuators, seed 2.32–2.33; and the linear loop models of METHOD.md §3.3).
+#[derive(Debug, Clone)]
 pub struct Arx {
     pub name: &'static str,
     pub family: &'static str,
@@ -629,6 +743,49 @@ impl Arx {
     pub fn complexity(&self) -> usize {
         (self.na - 1) * 2 + usize::from(self.delay > 0) + usize::from(self.rate_limit.is_some())
     }
+    /// The regression vector of row k: [−y[k], …, −y[k+1−na], x[k−d], …, x[k+1−nb−d] (, 1)],
+    /// the outputs from `y` (measured, or simulated for the instruments): the one definition
+    /// the batch rows, the recursive estimators and the simulation share.
+    pub fn regressors(&self, x: &[f64], y: &[f64], k: usize) -> Vec<f64> {
+        let mut row = Vec::with_capacity(self.na + self.nb + 1);
+        for i in 0..self.na {
+            row.push(-y[k - i]);
+        }
+        for j in 0..self.nb {
+            row.push(x[k - j - self.delay]);
+        }
+        if self.offset {
+            row.push(1.0);
+        }
+        row
+    }
+    /// Whether row k touches a rate-limited interval of the measured output (left out).
+    fn rate_limited(&self, ymeas: &[f64], k: usize, h: f64) -> bool {
+        let Some(limit) = self.max_rate else {
+            return false;
+        };
+        let lo = k.saturating_sub(self.order());
+        (lo..=k).any(|i| ((ymeas[i + 1] - ymeas[i]) / h).abs() > limit)
+    }
+    /// The simulated output at k + 1 from the outputs `y` up to k (rate-limited where the model
+    /// has a rate limit), NaN where not finite.
+    fn next_output(&self, th: &[f64], x: &[f64], y: &[f64], k: usize, h: f64) -> f64 {
+        let mut v: f64 = self
+            .regressors(x, y, k)
+            .iter()
+            .zip(th)
+            .map(|(r, t)| r * t)
+            .sum();
+        if let Some(l) = self.rate_limit {
+            let step = l * h;
+            v = v.clamp(y[k] - step, y[k] + step);
+        }
+        if v.is_finite() {
+            v
+        } else {
+            f64::NAN
+        }
+    }
     /// Input and output series the model works on.
     fn series(&self, p: &Piece) -> (Vec<f64>, Vec<f64>) {
         if self.decimate <= 1 {
@@ -687,27 +844,39 @@ impl Structure for Arx {
         let mut phi = Vec::new();
         let mut y = Vec::new();
         for k in self.order().saturating_sub(1)..n.saturating_sub(1) {
-            if let Some(limit) = self.max_rate {
-                // Leave out every row that touches a rate-limited interval.
-                let lo = k.saturating_sub(self.order());
-                if (lo..=k).any(|i| ((ymeas[i + 1] - ymeas[i]) / h).abs() > limit) {
-                    continue;
-                }
+            if self.rate_limited(&ymeas, k, h) {
+                continue;
             }
-            let mut row = Vec::with_capacity(self.na + self.nb + 1);
-            for i in 0..self.na {
-                row.push(-yreg[k - i]);
-            }
-            for j in 0..self.nb {
-                row.push(x[k - j - self.delay]);
-            }
-            if self.offset {
-                row.push(1.0);
-            }
-            phi.push(row);
+            phi.push(self.regressors(&x, yreg, k));
             y.push(ymeas[k + 1]);
         }
         (phi, y)
+    }
+    fn walk_instrumented(&self, p: &Piece, visit: &mut Visit) {
+        let (x, ymeas) = self.series(p);
+        let n = ymeas.len();
+        let h = self.period(p.h);
+        let ord = self.order();
+        let mut aux = vec![0.0; self.params().len()];
+        let mut ya = ymeas[..ord.min(n)].to_vec();
+        let mut largest = ya.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for k in ord.saturating_sub(1)..n.saturating_sub(1) {
+            if !self.rate_limited(&ymeas, k, h) {
+                let phi = self.regressors(&x, &ymeas, k);
+                let zeta = self.regressors(&x, &ya, k);
+                visit((k + 1) as f64 * h, &phi, &zeta, ymeas[k + 1], &mut aux);
+            }
+            largest = largest.max(ymeas[k + 1].abs());
+            let next = self.next_output(&aux, &x, &ya, k, h);
+            ya.push(if diverged(next, largest) {
+                ymeas[k + 1]
+            } else {
+                next
+            });
+        }
+    }
+    fn shared(&self) -> Arc<dyn Structure + Send + Sync> {
+        Arc::new(self.clone())
     }
     fn measured(&self, p: &Piece) -> Vec<f64> {
         if self.decimate <= 1 {
@@ -728,25 +897,13 @@ impl Structure for Arx {
         let n = ymeas.len();
         let ord = self.order();
         let mut y = ymeas[..ord.min(n)].to_vec();
+        let h = self.period(p.h);
         for k in ord.saturating_sub(1)..n.saturating_sub(1) {
             if y.len() > k + 1 {
                 continue;
             }
-            let mut v = 0.0;
-            for i in 0..self.na {
-                v -= th[i] * y[k - i];
-            }
-            for j in 0..self.nb {
-                v += th[self.na + j] * x[k - j - self.delay];
-            }
-            if self.offset {
-                v += th[self.na + self.nb];
-            }
-            if let Some(l) = self.rate_limit {
-                let step = l * self.period(p.h);
-                v = v.clamp(y[k] - step, y[k] + step);
-            }
-            y.push(if v.is_finite() { v } else { f64::NAN });
+            let v = self.next_output(th, &x, &y, k, h);
+            y.push(v);
         }
         y
     }
