@@ -1,4 +1,4 @@
-//! Identification: dataset alignment, segmentation, regressors and estimators (LS, IV),
+//! Identification: dataset alignment, segmentation, regressors and estimators (LS, IV, recursive),
 //! models and validation (METHOD.md §2–4).
 
 pub mod dataset;
@@ -7,6 +7,7 @@ pub mod filter;
 pub mod linear;
 pub mod load;
 pub mod models;
+pub mod recursive;
 pub mod regression;
 pub mod segment;
 pub mod structures;
