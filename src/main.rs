@@ -9,10 +9,59 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
+use lolo_id::ident::recursive;
 use lolo_id::pipeline::{self, Input};
 use lolo_id::record::{self, RecordOptions};
 use lolo_id::report::recording as report_rec;
 use lolo_id::report::{self as rep, tables};
+
+/// The recursive estimators of `estimate --recursive` (seed 2.4.4, Algorithm 1).
+#[derive(clap::Args)]
+struct RecursiveArgs {
+    /// Also run the recursive estimators over each model's data: parameter trajectories with σ
+    /// into recursive/MODEL.csv beside the models file, and into the report
+    #[arg(long)]
+    recursive: bool,
+    /// Recursive estimator: iv (recursive IV, compared with the batch IV) or rls (recursive LS, compared with the batch LS)
+    #[arg(long, value_enum, default_value = "iv", requires = "recursive")]
+    method: MethodArg,
+    /// Forgetting factor λ in (0, 1]; the memory is about 1/(1 − λ) samples; 1 weighs all data alike
+    #[arg(long, default_value_t = 1.0, requires = "recursive")]
+    forgetting: f64,
+    /// How old data is forgotten: regularised (towards the prior, so P stays bounded when the excitation stops) or exponential (the classic; P winds up without excitation)
+    #[arg(long, value_enum, default_value = "regularised", requires = "recursive")]
+    forgetting_kind: ForgettingArg,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum MethodArg {
+    Iv,
+    Rls,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum ForgettingArg {
+    Regularised,
+    Exponential,
+}
+
+impl RecursiveArgs {
+    /// The options, when `--recursive` was given.
+    fn options(&self) -> Option<recursive::RecursiveOptions> {
+        self.recursive.then(|| recursive::RecursiveOptions {
+            method: match self.method {
+                MethodArg::Iv => recursive::Method::Iv,
+                MethodArg::Rls => recursive::Method::Rls,
+            },
+            lambda: self.forgetting,
+            forgetting: match self.forgetting_kind {
+                ForgettingArg::Regularised => recursive::Forgetting::Regularised,
+                ForgettingArg::Exponential => recursive::Forgetting::Exponential,
+            },
+            ..Default::default()
+        })
+    }
+}
 
 #[derive(Parser)]
 #[command(
@@ -70,6 +119,8 @@ enum Command {
         /// Models file to write; the table goes beside it as CSV [default: NAME.models.json beside the log]
         #[arg(short, long)]
         output: Option<PathBuf>,
+        #[command(flatten)]
+        recursive: RecursiveArgs,
         #[command(flatten)]
         report: ReportArgs,
     },
@@ -364,9 +415,14 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             input,
             segments,
             output,
+            recursive,
             report,
         } => {
             let started = std::time::Instant::now();
+            let recursive = recursive.options();
+            if let Some(o) = &recursive {
+                o.check().map_err(|e| anyhow::anyhow!("--forgetting: {e}"))?;
+            }
             let (ds, segs, models) =
                 pipeline::estimate_models(&input.input(), segments.as_deref())?;
             print_data_issues(&ds);
@@ -382,11 +438,33 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 .with_context(|| format!("writing {}", out.display()))?;
             rep::write_atomic(&csv_path, &tables::models_csv(&models)?)
                 .with_context(|| format!("writing {}", csv_path.display()))?;
+            let trajectories = match &recursive {
+                Some(o) => {
+                    let t = std::time::Instant::now();
+                    let ts = recursive::recursive_estimates(&ds, &models, o)?;
+                    let dir = out.with_file_name("recursive");
+                    pipeline::write_recursive(&dir, &ts, o)?;
+                    println!();
+                    print!("{}", tables::recursive_table(&ts));
+                    println!(
+                        "recursive {} (λ = {}, {} forgetting) over {} models in {:.2} s: {}",
+                        o.method.as_str(),
+                        o.lambda,
+                        o.forgetting.as_str(),
+                        ts.len(),
+                        t.elapsed().as_secs_f64(),
+                        dir.display()
+                    );
+                    Some(ts)
+                }
+                None => None,
+            };
             let data = report_rec::ReportData {
                 title: format!("lolo-id estimate {}", ds.source),
                 dataset: Some(&ds),
                 segments: Some(&segs),
                 models: Some(&models),
+                recursive: trajectories.as_deref(),
                 ..Default::default()
             };
             let rrd = report.emit(&data, out.with_file_name("report.rrd"))?;

@@ -181,3 +181,26 @@ pub fn fit(
         written,
     })
 }
+
+/// The recursive estimates written into `dir`: `<model>.csv` for each (time_s, segment, the
+/// parameters, their σ, tr P) and `summary.json` (the options; each parameter's unit, its batch
+/// estimate and σ, where the recursive one ended and how many batch σ away).
+pub fn write_recursive(
+    dir: &Path,
+    ts: &[crate::ident::recursive::Trajectory],
+    opts: &crate::ident::recursive::RecursiveOptions,
+) -> anyhow::Result<Vec<std::path::PathBuf>> {
+    let mut written = Vec::new();
+    for t in ts {
+        let path = dir.join(format!("{}.csv", t.model));
+        crate::report::write_atomic(&path, &crate::report::tables::recursive_csv(t)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+        written.push(path);
+    }
+    let summary = serde_json::json!({ "options": opts, "models": ts });
+    let path = dir.join("summary.json");
+    crate::report::write_atomic(&path, serde_json::to_string_pretty(&summary)?.as_bytes())
+        .with_context(|| format!("writing {}", path.display()))?;
+    written.push(path);
+    Ok(written)
+}

@@ -383,6 +383,19 @@ pub struct RecursiveOptions {
     pub warmup_rows_per_param: usize,
 }
 
+impl RecursiveOptions {
+    /// Refuses options the estimator cannot run with.
+    pub fn check(&self) -> Result<(), RecursiveError> {
+        if !(self.lambda > 0.0 && self.lambda <= 1.0) {
+            return Err(RecursiveError::Lambda(self.lambda));
+        }
+        if !(self.prior_scale.is_finite() && self.prior_scale > 0.0) {
+            return Err(RecursiveError::Prior(0));
+        }
+        Ok(())
+    }
+}
+
 impl Default for RecursiveOptions {
     fn default() -> Self {
         RecursiveOptions {
@@ -540,9 +553,10 @@ pub fn recursive_estimates(
     ds: &Dataset,
     models: &Models,
     opts: &RecursiveOptions,
-) -> Vec<Trajectory> {
+) -> Result<Vec<Trajectory>, RecursiveError> {
     use rayon::prelude::*;
-    models
+    opts.check()?;
+    Ok(models
         .models
         .par_iter()
         .filter(|me| me.error.is_none())
@@ -585,7 +599,7 @@ pub fn recursive_estimates(
                 rows,
             })
         })
-        .collect()
+        .collect())
 }
 
 #[cfg(test)]

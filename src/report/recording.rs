@@ -9,6 +9,7 @@
 //! | `/models/<model>/maneuver_<i>/estimation` (measured, simulated, residual) and `…/heldout` | measured against simulated output, on estimation and held-out data |
 //! | `/fit/{estimation,heldout}` | the Fit scores as bar charts (the order is in `/tables/fit`) |
 //! | `/tables/{models,fit,gains,warnings}` | markdown tables: parameters ± σ, Fit, gains with margins, warnings |
+//! | `/recursive/<model>/<param>` (recursive, +σ, −σ, batch) | `estimate --recursive`: the recursive estimate over the model's data with its ±σ band, against the batch estimate as a constant line; `/tables/recursive` its end against the batch |
 //! | `/steps/<loop>/{reference,model,truth,nominal}` and `/steps/<loop>/command/…` | closed-loop reference steps on their own timeline (`step_time`) |
 //! | `/world/track`, `/world/vehicle/hull` | the 3D track (NED) and a LoLo-sized box placed and oriented by the pose, every 0.5 s |
 
@@ -22,6 +23,7 @@ use rerun::blueprint::{
 use rerun::{RecordingStream, RecordingStreamBuilder, TimeColumn};
 
 use crate::ident::models::Models;
+use crate::ident::recursive::Trajectory;
 use crate::ident::segment::Segments;
 use crate::ident::{Dataset, Signal};
 use crate::sim::steps::Response;
@@ -52,6 +54,8 @@ pub struct ReportData<'a> {
     pub dataset: Option<&'a Dataset>,
     pub segments: Option<&'a Segments>,
     pub models: Option<&'a Models>,
+    /// Recursive parameter trajectories (`estimate --recursive`).
+    pub recursive: Option<&'a [Trajectory]>,
     pub tuned: Option<&'a TuneResult>,
     pub extra_steps: Vec<ExtraStep<'a>>,
     pub notes_markdown: Option<String>,
@@ -317,6 +321,57 @@ fn log_models(rec: &RecordingStream, m: &Models) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Each parameter's recursive trajectory with its ±σ band and the batch estimate as a constant
+/// line. Values far outside the batch estimate (the first samples from a vague prior, more than
+/// 10·(|batch| + σ_batch) away) are left out, so that the plot's scale shows the convergence.
+fn log_recursive(rec: &RecordingStream, ts: &[Trajectory]) -> anyhow::Result<()> {
+    for tr in ts {
+        let t: Vec<f64> = tr.rows.iter().map(|r| r.t_s).collect();
+        let (est, batch) = (tr.method.as_str(), tr.batch_estimator.as_str());
+        for (j, p) in tr.params.iter().enumerate() {
+            let b = p.batch.unwrap_or(f64::NAN);
+            let window = 10.0 * (b.abs() + p.batch_std_err.unwrap_or(0.0));
+            let shown = |v: f64| {
+                if b.is_finite() && (v - b).abs() > window {
+                    f64::NAN
+                } else {
+                    v
+                }
+            };
+            let col = |f: &dyn Fn(&crate::ident::recursive::TrajectoryRow) -> f64| -> Vec<f64> {
+                tr.rows.iter().map(|r| shown(f(r))).collect()
+            };
+            let columns = [
+                col(&|r| r.theta[j]),
+                col(&|r| r.theta[j] + r.sigma[j]),
+                col(&|r| r.theta[j] - r.sigma[j]),
+                vec![b; t.len()],
+            ];
+            multi_series(
+                rec,
+                &format!("/recursive/{}/{}", tr.model, p.name),
+                &t,
+                &columns,
+                &[
+                    format!("{est} {} ({})", p.name, p.unit),
+                    format!("{est} + σ"),
+                    format!("{est} − σ"),
+                    format!("batch {batch}"),
+                ],
+            )?;
+        }
+    }
+    let table = format!(
+        "# Recursive estimates at the end of the data, against the batch ones\n\n```\n{}```\n",
+        super::tables::recursive_table(ts)
+    );
+    rec.log_static(
+        "/tables/recursive",
+        &rerun::TextDocument::new(table).with_media_type(rerun::MediaType::markdown()),
+    )?;
+    Ok(())
+}
+
 fn log_response(
     rec: &RecordingStream,
     group: &str,
@@ -475,6 +530,26 @@ fn blueprint(data: &ReportData) -> Blueprint {
         );
         tabs.push(Grid::new(views).with_name("Models").into());
     }
+    if let Some(ts) = data.recursive {
+        let views: Vec<rerun::blueprint::ContainerLike> = ts
+            .iter()
+            .flat_map(|tr| {
+                tr.params.iter().map(move |p| {
+                    TimeSeriesView::new(format!(
+                        "{} {} ({}): {} ± σ, batch {}",
+                        tr.model,
+                        p.name,
+                        p.unit,
+                        tr.method.as_str(),
+                        tr.batch_estimator.as_str()
+                    ))
+                    .with_origin(format!("/recursive/{}/{}", tr.model, p.name))
+                    .into()
+                })
+            })
+            .collect();
+        tabs.push(Grid::new(views).with_name("Recursive").into());
+    }
     tabs.push(
         Grid::new([
             TextDocumentView::new("Models")
@@ -491,6 +566,9 @@ fn blueprint(data: &ReportData) -> Blueprint {
                 .into(),
             TextDocumentView::new("Warnings")
                 .with_origin("/tables/warnings")
+                .into(),
+            TextDocumentView::new("Recursive")
+                .with_origin("/tables/recursive")
                 .into(),
         ])
         .with_name("Tables")
@@ -536,6 +614,9 @@ pub fn log_report(rec: &RecordingStream, data: &ReportData) -> anyhow::Result<()
     }
     if let Some(m) = data.models {
         log_models(rec, m)?;
+    }
+    if let Some(ts) = data.recursive {
+        log_recursive(rec, ts)?;
     }
     if let Some(t) = data.tuned {
         log_tuning(rec, t)?;

@@ -473,3 +473,47 @@ pub fn structure_markdown(m: &Models) -> String {
     }
     out
 }
+
+/// A model's recursive trajectory as CSV: `time_s`, `segment`, each parameter, each parameter's
+/// `_sigma`, and `trace_p`, one row per regression row (the units are in `summary.json`).
+pub fn recursive_csv(t: &crate::ident::recursive::Trajectory) -> Result<Vec<u8>, csv::Error> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let mut header = vec!["time_s".to_string(), "segment".to_string()];
+    header.extend(t.params.iter().map(|p| p.name.clone()));
+    header.extend(t.params.iter().map(|p| format!("{}_sigma", p.name)));
+    header.push("trace_p".into());
+    w.write_record(&header)?;
+    for r in &t.rows {
+        let mut rec = vec![format!("{:.3}", r.t_s), r.segment.to_string()];
+        rec.extend(r.theta.iter().chain(&r.sigma).map(|v| format!("{v:e}")));
+        rec.push(format!("{:e}", r.trace_p));
+        w.write_record(&rec)?;
+    }
+    w.into_inner().map_err(|e| e.into_error().into())
+}
+
+/// The recursive estimates' ends against the batch estimates, one line a parameter.
+pub fn recursive_table(ts: &[crate::ident::recursive::Trajectory]) -> String {
+    let mut out = format!(
+        "{:<16} {:<8} {:>8} {:>14} {:>12} {:>14} {:>12} {:>8}\n",
+        "model", "param", "rows", "recursive", "σ", "batch", "σ batch", "|Δ|/σ"
+    );
+    for t in ts {
+        for p in &t.params {
+            out.push_str(&format!(
+                "{:<16} {:<8} {:>8} {:>14} {:>12} {:>14} {:>12} {:>8}\n",
+                t.model,
+                p.name,
+                t.samples,
+                fmt_num(p.last),
+                fmt_num(p.final_std_err),
+                p.batch.map(fmt_num).unwrap_or_else(|| "-".into()),
+                p.batch_std_err.map(fmt_num).unwrap_or_else(|| "-".into()),
+                p.off_by_batch_sigmas
+                    .map(|v| format!("{v:.2}"))
+                    .unwrap_or_else(|| "-".into()),
+            ));
+        }
+    }
+    out
+}
