@@ -375,8 +375,12 @@ pub struct RecursiveOptions {
     /// final estimate is comparable with the batch one.
     pub lambda: f64,
     pub forgetting: Forgetting,
-    /// P0 = `prior_scale`·diag(1/mean(φ_j²)) over the model's rows: vague (a prior worth
-    /// 1/`prior_scale` of one sample), in the regressors' own units.
+    /// P0 = `prior_scale`·diag(1/mean(φ_j²)) over the model's rows, in the regressors' own
+    /// units: a prior worth 1/`prior_scale` of one sample. It has to be vaguer than the weakest
+    /// direction of the data (an ARX servo's y[k] and y[k−1] are nearly collinear: λ_min of the
+    /// normalised information is ~1e-5 of its trace) for λ = 1 to end at the batch estimate:
+    /// 1e8 (the default) leaves 1e-7 of it, 1e4 would leave 0.1 σ. With λ < 1 and regularised
+    /// forgetting P0 is also the bound P relaxes to without excitation.
     pub prior_scale: f64,
     /// The RIV's first rows, this many per parameter, are RLS steps (ζ = φ) while the RLS that
     /// drives the auxiliary model settles (Söderström & Stoica 1989 §9: start RIV from RLS).
@@ -402,7 +406,7 @@ impl Default for RecursiveOptions {
             method: Method::Iv,
             lambda: 1.0,
             forgetting: Forgetting::Regularised,
-            prior_scale: 1e4,
+            prior_scale: 1e8,
             warmup_rows_per_param: 10,
         }
     }

@@ -10,6 +10,7 @@ mod identify;
 mod mcap_robustness;
 mod real_logs;
 mod record;
+mod recursive;
 mod report;
 mod ros2_bags;
 mod survey;

@@ -1,0 +1,248 @@
+//! Recursive estimation (seed 2.4.4, Algorithm 1) against the batch estimates, on a noise-free
+//! log recorded here and through the binary on the shipped log.
+
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+use lolo_id::ident::models::{Estimator, Models};
+use lolo_id::ident::recursive::{
+    recursive_estimates, Forgetting, Method, RecursiveEstimator, RecursiveOptions, Trajectory,
+};
+use lolo_id::ident::Dataset;
+use lolo_id::pipeline::{estimate_models, Input};
+use lolo_id::record::{record, RecordOptions};
+
+use crate::common::{run, shipped_log, tmp};
+
+/// A noise-free recording of the autotune plan, estimated.
+fn noise_free(name: &str) -> (Dataset, Models) {
+    let dir = tmp(name);
+    let out = dir.join("clean.mcap");
+    let opts = RecordOptions {
+        output: out.clone(),
+        noise: "none".into(),
+        force: true,
+        ..RecordOptions::default()
+    };
+    record(&opts, &AtomicBool::new(false), |_| {}).unwrap();
+    let input = Input {
+        logs: vec![out],
+        ..Input::default()
+    };
+    let (ds, _, models) = estimate_models(&input, None).unwrap();
+    (ds, models)
+}
+
+/// The models `estimate` fitted (no error), by name.
+fn fitted(models: &Models) -> Vec<&str> {
+    models
+        .models
+        .iter()
+        .filter(|m| m.error.is_none())
+        .map(|m| m.model.as_str())
+        .collect()
+}
+
+/// The worst |final − batch|/σ_batch of a trajectory.
+fn worst(t: &Trajectory) -> f64 {
+    t.params
+        .iter()
+        .map(|p| p.off_by_batch_sigmas.unwrap_or(f64::INFINITY))
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn recursive_iv_ends_within_one_batch_sigma_on_a_noise_free_log() {
+    // The test: λ = 1 (all data alike), RIV with causal instruments (the running RLS
+    // model simulated from each piece's measured start). Every parameter of every model within
+    // one batch σ of the batch IV — except yaw, whose structure misses the truth's sway
+    // coupling: there every choice of instruments settles at its own compromise (batch LS and
+    // batch IV are 14 σ apart on this log), and instruments from an estimate that is still
+    // learning the differential-drive maneuvers end about 3 σ from the batch IV. Yaw is held to
+    // 4 σ, and to 0.3 of the LS–IV distance (in batch σ, over all its parameters; 0.21 measured).
+    let (ds, models) = noise_free("recursive-clean");
+    let ts = recursive_estimates(&ds, &models, &RecursiveOptions::default()).unwrap();
+    assert_eq!(
+        ts.iter().map(|t| t.model.as_str()).collect::<Vec<_>>(),
+        fitted(&models),
+        "a trajectory for every model"
+    );
+    let mut overall: f64 = 0.0;
+    for t in &ts {
+        let w = worst(t);
+        println!("{}: RIV ends within {w:.2} σ of the batch IV", t.model);
+        if t.model == "yaw" {
+            let me = models.get("yaw").unwrap();
+            let (ls, iv) = (
+                me.result(Estimator::LS).unwrap(),
+                me.result(Estimator::IV).unwrap(),
+            );
+            let norm = |d: &dyn Fn(usize) -> f64| {
+                (0..iv.params.len())
+                    .map(|j| (d(j) / iv.params[j].std_err).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            };
+            let share = norm(&|j| t.params[j].last - iv.params[j].value)
+                / norm(&|j| ls.params[j].value - iv.params[j].value);
+            println!("yaw: RIV − IV is {share:.2} of LS − IV");
+            assert!(share < 0.3, "yaw: RIV − IV is {share:.2} of LS − IV");
+            assert!(w <= 4.0, "yaw: {w:.2} σ");
+            continue;
+        }
+        overall = overall.max(w);
+        for p in &t.params {
+            assert!(
+                p.off_by_batch_sigmas.is_some_and(|v| v <= 1.0),
+                "{} {}: RIV {} batch IV {:?} ± {:?}",
+                t.model,
+                p.name,
+                p.last,
+                p.batch,
+                p.batch_std_err
+            );
+        }
+    }
+    println!("noise-free log: RIV within {overall:.2} σ of the batch IV (yaw aside)");
+}
+
+#[test]
+fn rls_ends_at_the_batch_least_squares_and_riv_at_the_batch_iv_with_the_batch_instruments() {
+    // RLS with λ = 1 and the vague prior minimises the batch LS cost: it ends within 5 % of a
+    // σ of the batch LS on every model (the σ of a noise-free log are small: 1e-4 relative). And the instrument walker builds the batch IV's own
+    // rows: driven by the batch LS model instead of the running RLS one, RIV reproduces the
+    // batch IV (within 5 % of a σ) — the recursive and batch estimators share one definition.
+    let (ds, models) = noise_free("recursive-rls");
+    let rls = RecursiveOptions {
+        method: Method::Rls,
+        ..RecursiveOptions::default()
+    };
+    for t in recursive_estimates(&ds, &models, &rls).unwrap() {
+        let w = worst(&t);
+        println!("{}: RLS ends {w:.4} σ from the batch LS", t.model);
+        assert!(w < 0.05, "{}: RLS {w} σ from the batch LS", t.model);
+    }
+    for me in models.models.iter().filter(|m| m.error.is_none()) {
+        let (Some(ls), Some(iv), Some(f)) = (
+            me.result(Estimator::LS),
+            me.result(Estimator::IV),
+            me.fitted.as_ref(),
+        ) else {
+            continue;
+        };
+        let theta_ls: Vec<f64> = ls.params.iter().map(|p| p.value).collect();
+        let np = theta_ls.len();
+        // P0 from the regressors' scale, as the driver sets it.
+        let mut ms = vec![0.0; np];
+        let mut n = 0.0;
+        for p in f.pieces.iter() {
+            for r in f.structure.rows(p, None).0 {
+                for (m, v) in ms.iter_mut().zip(&r) {
+                    *m += v * v;
+                }
+                n += 1.0;
+            }
+        }
+        let p0: Vec<f64> = ms.iter().map(|m| 1e8 * n / m.max(1e-300)).collect();
+        let mut e =
+            RecursiveEstimator::new(&vec![0.0; np], &p0, 1.0, Forgetting::Exponential).unwrap();
+        for p in f.pieces.iter() {
+            f.structure
+                .walk_instrumented(p, &mut |_, phi, zeta, y, aux| {
+                    e.update_iv(phi, zeta, y);
+                    aux.copy_from_slice(&theta_ls);
+                });
+        }
+        for (j, b) in iv.params.iter().enumerate() {
+            let off = (e.theta()[j] - b.value).abs() / b.std_err;
+            assert!(
+                off < 0.05,
+                "{} {}: RIV(batch instruments) {} batch IV {} ({off} σ)",
+                me.model,
+                b.name,
+                e.theta()[j],
+                b.value
+            );
+        }
+    }
+}
+
+fn column(csv: &str, name: &str) -> Vec<f64> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let j = header.iter().position(|h| *h == name).unwrap();
+    lines
+        .map(|l| l.split(',').nth(j).unwrap().parse().unwrap())
+        .collect()
+}
+
+#[test]
+fn estimate_recursive_writes_each_models_trajectory_ending_near_models_json() {
+    let dir = tmp("recursive-cli");
+    let out = dir.join("models.json");
+    let (ok, stdout, stderr) = run(&[
+        "estimate",
+        shipped_log().to_str().unwrap(),
+        "--recursive",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{stderr}");
+    assert!(stdout.contains("recursive RIV"), "{stdout}");
+    let models: Models = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    let rdir = dir.join("recursive");
+    for me in models.models.iter().filter(|m| m.error.is_none()) {
+        let csv = std::fs::read_to_string(rdir.join(format!("{}.csv", me.model)))
+            .unwrap_or_else(|e| panic!("{}: {e}", me.model));
+        let iv = me.result(Estimator::IV).unwrap();
+        let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+        let mut expected = vec!["time_s".to_string(), "segment".to_string()];
+        expected.extend(iv.params.iter().map(|p| p.name.clone()));
+        expected.extend(iv.params.iter().map(|p| format!("{}_sigma", p.name)));
+        expected.push("trace_p".into());
+        assert_eq!(header, expected, "{}", me.model);
+        let t = column(&csv, "time_s");
+        assert!(t.windows(2).all(|w| w[1] > w[0]), "{}: time increases", me.model);
+        // The last row against models.json's IV: within 1 σ on this (noisy) log.
+        for p in &iv.params {
+            let last = *column(&csv, &p.name).last().unwrap();
+            let off = (last - p.value).abs() / p.std_err;
+            assert!(off <= 1.0, "{} {}: {last} vs {} ({off:.2} σ)", me.model, p.name, p.value);
+            let sigma = *column(&csv, &format!("{}_sigma", p.name)).last().unwrap();
+            assert!(
+                (sigma / p.std_err - 1.0).abs() < 0.2,
+                "{} {}: σ {sigma} vs {}",
+                me.model,
+                p.name,
+                p.std_err
+            );
+        }
+    }
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(rdir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["options"]["lambda"], 1.0);
+    assert_eq!(summary["models"][0]["params"][0]["unit"], "1");
+    assert!(Path::new(&dir.join("report.rrd")).exists());
+}
+
+#[test]
+fn estimate_recursive_refuses_a_forgetting_factor_outside_0_1() {
+    let dir = tmp("recursive-bad");
+    let out = dir.join("models.json");
+    let (ok, _, stderr) = run(&[
+        "estimate",
+        shipped_log().to_str().unwrap(),
+        "--recursive",
+        "--forgetting",
+        "1.5",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!ok);
+    assert!(stderr.contains("forgetting factor must be in (0, 1]"), "{stderr}");
+    // The options need --recursive.
+    let (ok, _, stderr) = run(&["estimate", "x.mcap", "--method", "rls"]);
+    assert!(!ok);
+    assert!(stderr.contains("--recursive"), "{stderr}");
+}
+
