@@ -6,16 +6,20 @@
 //! (b) messages per second end to end (open + read, from a warm page cache): raw, decoded in
 //!     full by the schema-driven decoder, and picked by `FieldPicker` on the fields of the
 //!     default topic map (what `estimate` does);
-//! (c) the wall time of segment + estimate (`pipeline::estimate_models`).
+//! (c) the wall time of segment + estimate (`pipeline::estimate_models`);
+//! (d) the recursive estimators (RLS and RIV together, as `estimate --recursive` runs them) over
+//!     every model's rows of the same log (`ident::recursive::recursive_estimates`).
 //!
 //! Each figure is the best of three, so that a busy second core does not decide it. Run with
 //! `cargo bench --bench identify` (`LOLO_ID_TIMING=1` also prints the stages of (c)). Targets on
-//! a 2-core machine: >= 1e6 messages/s decoded, and segment + estimate in under 2 s.
+//! a 2-core machine: >= 1e6 messages/s decoded, segment + estimate in under 2 s, and the
+//! recursive estimators in under 2 s.
 
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
+use lolo_id::ident::recursive::{recursive_estimates, RecursiveOptions};
 use lolo_id::log::cdr::FieldPicker;
 use lolo_id::log::reader::McapLog;
 use lolo_id::log::topicmap::TopicMap;
@@ -175,6 +179,16 @@ fn main() {
     });
     println!(
         "(c) segment + estimate (pipeline::estimate_models):  {t:.3} s, {segments} segments, {models} models (target < 2 s)"
+    );
+    let (ds, _, fitted) = estimate_models(&input, None).expect("segment + estimate");
+    let opts = RecursiveOptions::default();
+    let (t, (models, rows)) = best_of_3(|| {
+        let ts = recursive_estimates(&ds, &fitted, &opts).expect("the recursive estimators");
+        (ts.len(), ts.iter().map(|t| t.samples).sum::<usize>())
+    });
+    println!(
+        "(d) recursive RLS + RIV (recursive_estimates):       {t:.3} s, {models} models, {rows} rows = {:.2e} rows/s (target < 2 s)",
+        rows as f64 / t
     );
     let _ = std::fs::remove_dir_all(dir);
 }

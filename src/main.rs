@@ -29,7 +29,12 @@ struct RecursiveArgs {
     #[arg(long, default_value_t = 1.0, requires = "recursive")]
     forgetting: f64,
     /// How old data is forgotten: regularised (towards the prior, so P stays bounded when the excitation stops) or exponential (the classic; P winds up without excitation)
-    #[arg(long, value_enum, default_value = "regularised", requires = "recursive")]
+    #[arg(
+        long,
+        value_enum,
+        default_value = "regularised",
+        requires = "recursive"
+    )]
     forgetting_kind: ForgettingArg,
 }
 
@@ -421,7 +426,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let started = std::time::Instant::now();
             let recursive = recursive.options();
             if let Some(o) = &recursive {
-                o.check().map_err(|e| anyhow::anyhow!("--forgetting: {e}"))?;
+                o.check()
+                    .map_err(|e| anyhow::anyhow!("--forgetting: {e}"))?;
             }
             let (ds, segs, models) =
                 pipeline::estimate_models(&input.input(), segments.as_deref())?;

@@ -567,8 +567,7 @@ pub fn recursive_estimates(
         .filter_map(|me| {
             let fitted = me.fitted.as_ref()?;
             let st = fitted.structure.as_ref();
-            let (rows, last) =
-                run_structure(st, &fitted.pieces, &|p| ds.t(p.start), opts).ok()?;
+            let (rows, last) = run_structure(st, &fitted.pieces, &|p| ds.t(p.start), opts).ok()?;
             let batch = me.result(opts.method.batch());
             let sigma = last.sigma();
             let params = st
@@ -647,8 +646,8 @@ mod tests {
         // agree to 1e-6 of a standard error, and so do their standard errors (to 0.1 %).
         let truth = [0.5, -0.02, 300.0, 1e-4];
         let (phi, y) = random_regression(3000, &truth, 7);
-        let mut e = RecursiveEstimator::new(&[0.0; 4], &vague(&phi), 1.0, Forgetting::Exponential)
-            .unwrap();
+        let mut e =
+            RecursiveEstimator::new(&[0.0; 4], &vague(&phi), 1.0, Forgetting::Exponential).unwrap();
         for (r, v) in phi.iter().zip(&y) {
             assert!(e.update(r, *v));
         }
@@ -657,7 +656,12 @@ mod tests {
         let sigma = e.sigma();
         for j in 0..4 {
             let off = (e.theta()[j] - ls.theta[j]).abs() / ls.std_err[j];
-            assert!(off < 1e-6, "θ{j}: RLS {} LS {} ({off} σ)", e.theta()[j], ls.theta[j]);
+            assert!(
+                off < 1e-6,
+                "θ{j}: RLS {} LS {} ({off} σ)",
+                e.theta()[j],
+                ls.theta[j]
+            );
             assert!(
                 (sigma[j] / ls.std_err[j] - 1.0).abs() < 1e-3,
                 "σ{j}: RLS {} LS {}",
@@ -690,11 +694,12 @@ mod tests {
         // forgetting it sits near the average of the two, 1.5.
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(11);
         let g = Normal::new(0.0, 1.0).unwrap();
-        let mut forget = RecursiveEstimator::new(&[0.0], &[1e3], 0.98, Forgetting::Exponential)
-            .unwrap();
-        let mut regularised = RecursiveEstimator::new(&[0.0], &[1e3], 0.98, Forgetting::Regularised)
-            .unwrap();
-        let mut keep = RecursiveEstimator::new(&[0.0], &[1e3], 1.0, Forgetting::Exponential).unwrap();
+        let mut forget =
+            RecursiveEstimator::new(&[0.0], &[1e3], 0.98, Forgetting::Exponential).unwrap();
+        let mut regularised =
+            RecursiveEstimator::new(&[0.0], &[1e3], 0.98, Forgetting::Regularised).unwrap();
+        let mut keep =
+            RecursiveEstimator::new(&[0.0], &[1e3], 1.0, Forgetting::Exponential).unwrap();
         for k in 0..2000 {
             let th = if k < 1000 { 1.0 } else { 2.0 };
             let phi = [g.sample(&mut rng)];
@@ -703,8 +708,16 @@ mod tests {
             regularised.update(&phi, y);
             keep.update(&phi, y);
         }
-        assert!((forget.theta()[0] - 2.0).abs() < 0.05, "{}", forget.theta()[0]);
-        assert!((regularised.theta()[0] - 2.0).abs() < 0.05, "{}", regularised.theta()[0]);
+        assert!(
+            (forget.theta()[0] - 2.0).abs() < 0.05,
+            "{}",
+            forget.theta()[0]
+        );
+        assert!(
+            (regularised.theta()[0] - 2.0).abs() < 0.05,
+            "{}",
+            regularised.theta()[0]
+        );
         assert!((keep.theta()[0] - 1.5).abs() < 0.1, "{}", keep.theta()[0]);
     }
 
@@ -717,8 +730,10 @@ mod tests {
         let truth = [0.7, -1.3];
         let (phi, y) = random_regression(500, &truth, 5);
         let p0 = [10.0, 10.0];
-        let mut exp = RecursiveEstimator::new(&[0.0; 2], &p0, 0.99, Forgetting::Exponential).unwrap();
-        let mut reg = RecursiveEstimator::new(&[0.0; 2], &p0, 0.99, Forgetting::Regularised).unwrap();
+        let mut exp =
+            RecursiveEstimator::new(&[0.0; 2], &p0, 0.99, Forgetting::Exponential).unwrap();
+        let mut reg =
+            RecursiveEstimator::new(&[0.0; 2], &p0, 0.99, Forgetting::Regularised).unwrap();
         let bound: f64 = p0.iter().sum();
         let mut worst = 0.0f64;
         let mut feed = |phi: &[f64], y: f64| {
@@ -736,9 +751,20 @@ mod tests {
         for _ in 0..5000 {
             feed(&[0.0, 0.0], 0.0);
         }
-        assert!(worst <= bound * (1.0 + 1e-9), "regularised tr P reached {worst}");
-        assert!(exp.trace_p() > 1e15 * bound, "exponential tr P only {}", exp.trace_p());
-        assert!((reg.theta()[1] - truth[1]).abs() < 0.05, "{:?}", reg.theta());
+        assert!(
+            worst <= bound * (1.0 + 1e-9),
+            "regularised tr P reached {worst}"
+        );
+        assert!(
+            exp.trace_p() > 1e15 * bound,
+            "exponential tr P only {}",
+            exp.trace_p()
+        );
+        assert!(
+            (reg.theta()[1] - truth[1]).abs() < 0.05,
+            "{:?}",
+            reg.theta()
+        );
         // The excitation measure says so: the information has decayed away.
         assert!(reg.information_min_eigenvalue() < 1e-3);
     }
@@ -751,8 +777,8 @@ mod tests {
         );
         assert!(RecursiveEstimator::new(&[0.0], &[-1.0], 1.0, Forgetting::Exponential).is_err());
         assert!(RecursiveEstimator::new(&[0.0; 2], &[1.0], 1.0, Forgetting::Exponential).is_err());
-        let mut e = RecursiveEstimator::new(&[0.0; 2], &[1.0; 2], 1.0, Forgetting::Exponential)
-            .unwrap();
+        let mut e =
+            RecursiveEstimator::new(&[0.0; 2], &[1.0; 2], 1.0, Forgetting::Exponential).unwrap();
         assert!(!e.update(&[f64::NAN, 1.0], 1.0));
         assert!(!e.update(&[1.0], 1.0));
         assert!(!e.update_iv(&[1.0, 1.0], &[1.0, f64::INFINITY], 1.0));

@@ -491,7 +491,15 @@ impl Nonlinear {
 
     /// One step of Heun's method from sample k (inputs held over the step): (state, θ) at k + 1;
     /// NaN once it diverges (|state| > 1000).
-    fn heun_step(&self, th: &[f64], p: &Piece, raw: &[&[f64]], k: usize, x: f64, theta: f64) -> (f64, f64) {
+    fn heun_step(
+        &self,
+        th: &[f64],
+        p: &Piece,
+        raw: &[&[f64]],
+        k: usize,
+        x: f64,
+        theta: f64,
+    ) -> (f64, f64) {
         let kin = self.pitch_kinematics();
         let h = p.h;
         let f = |x: f64, t: f64| {
@@ -615,7 +623,11 @@ impl Structure for Nonlinear {
         let mut aux = vec![0.0; self.terms.len()];
         // The auxiliary model's (state, θ) by Heun's method as in `simulate_states`, and θ by
         // forward Euler of its state as in `rows`; restarted from the measured ones on divergence.
-        let theta0 = if kin { theta_meas.first().copied().unwrap_or(0.0) } else { 0.0 };
+        let theta0 = if kin {
+            theta_meas.first().copied().unwrap_or(0.0)
+        } else {
+            0.0
+        };
         let (mut xa, mut ta, mut te) = (x.first().copied().unwrap_or(0.0), theta0, theta0);
         let mut largest = xa.abs();
         for k in 0..n.saturating_sub(1) {
@@ -747,17 +759,21 @@ impl Arx {
     /// the outputs from `y` (measured, or simulated for the instruments): the one definition
     /// the batch rows, the recursive estimators and the simulation share.
     pub fn regressors(&self, x: &[f64], y: &[f64], k: usize) -> Vec<f64> {
-        let mut row = Vec::with_capacity(self.na + self.nb + 1);
-        for i in 0..self.na {
-            row.push(-y[k - i]);
-        }
-        for j in 0..self.nb {
-            row.push(x[k - j - self.delay]);
-        }
-        if self.offset {
-            row.push(1.0);
-        }
-        row
+        self.regressor_iter(x, y, k).collect()
+    }
+    /// The regression vector of row k, element by element (the simulation's inner loop
+    /// allocates nothing).
+    fn regressor_iter<'a>(
+        &self,
+        x: &'a [f64],
+        y: &'a [f64],
+        k: usize,
+    ) -> impl Iterator<Item = f64> + 'a {
+        let (na, nb, d) = (self.na, self.nb, self.delay);
+        (0..na)
+            .map(move |i| -y[k - i])
+            .chain((0..nb).map(move |j| x[k - j - d]))
+            .chain(self.offset.then_some(1.0))
     }
     /// Whether row k touches a rate-limited interval of the measured output (left out).
     fn rate_limited(&self, ymeas: &[f64], k: usize, h: f64) -> bool {
@@ -771,8 +787,7 @@ impl Arx {
     /// has a rate limit), NaN where not finite.
     fn next_output(&self, th: &[f64], x: &[f64], y: &[f64], k: usize, h: f64) -> f64 {
         let mut v: f64 = self
-            .regressors(x, y, k)
-            .iter()
+            .regressor_iter(x, y, k)
             .zip(th)
             .map(|(r, t)| r * t)
             .sum();

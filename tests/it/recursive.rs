@@ -202,12 +202,22 @@ fn estimate_recursive_writes_each_models_trajectory_ending_near_models_json() {
         expected.push("trace_p".into());
         assert_eq!(header, expected, "{}", me.model);
         let t = column(&csv, "time_s");
-        assert!(t.windows(2).all(|w| w[1] > w[0]), "{}: time increases", me.model);
+        assert!(
+            t.windows(2).all(|w| w[1] > w[0]),
+            "{}: time increases",
+            me.model
+        );
         // The last row against models.json's IV: within 1 σ on this (noisy) log.
         for p in &iv.params {
             let last = *column(&csv, &p.name).last().unwrap();
             let off = (last - p.value).abs() / p.std_err;
-            assert!(off <= 1.0, "{} {}: {last} vs {} ({off:.2} σ)", me.model, p.name, p.value);
+            assert!(
+                off <= 1.0,
+                "{} {}: {last} vs {} ({off:.2} σ)",
+                me.model,
+                p.name,
+                p.value
+            );
             let sigma = *column(&csv, &format!("{}_sigma", p.name)).last().unwrap();
             assert!(
                 (sigma / p.std_err - 1.0).abs() < 0.2,
@@ -239,10 +249,12 @@ fn estimate_recursive_refuses_a_forgetting_factor_outside_0_1() {
         out.to_str().unwrap(),
     ]);
     assert!(!ok);
-    assert!(stderr.contains("forgetting factor must be in (0, 1]"), "{stderr}");
+    assert!(
+        stderr.contains("forgetting factor must be in (0, 1]"),
+        "{stderr}"
+    );
     // The options need --recursive.
     let (ok, _, stderr) = run(&["estimate", "x.mcap", "--method", "rls"]);
     assert!(!ok);
     assert!(stderr.contains("--recursive"), "{stderr}");
 }
-
