@@ -11,6 +11,7 @@ mod laws;
 mod mcap_robustness;
 mod real_logs;
 mod record;
+mod recursive;
 mod report;
 mod ros2_bags;
 mod survey;
