@@ -33,12 +33,19 @@ fn main() {
         seed: 1,
     };
     let t0 = Instant::now();
-    let rows = evaluate(&opts, |_| {}).expect("evaluate failed");
-    let met = rows.iter().filter(|r| r.verdict.starts_with("met")).count();
+    let ev = evaluate(&opts, |_| {}).expect("evaluate failed");
+    let judged: Vec<_> = ev
+        .cases
+        .iter()
+        .filter(|r| !r.verdict.starts_with("shown"))
+        .collect();
+    let met = judged.iter().filter(|r| r.verdict.starts_with("met")).count();
+    let holds = ev.laws.findings.iter().filter(|f| f.holds).count();
     println!(
-        "evaluate --cases all: {:.2} s (target < 30 s), {met}/{} loop-cases met",
+        "evaluate --cases all: {:.2} s (target < 30 s), {met}/{} loop-cases met, {holds}/{} claims of the laws' studies hold",
         t0.elapsed().as_secs_f64(),
-        rows.len()
+        judged.len(),
+        ev.laws.findings.len()
     );
     let _ = std::fs::remove_dir_all(dir);
 }

@@ -622,19 +622,21 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                         })
                 })
                 .collect();
-            extra.extend(ev.laws.rows.iter().map(|r| report_rec::ExtraStep {
-                group: format!(
-                    "laws/{}/{}/{:.2}",
-                    r.study.replace([' ', '°'], "_"),
-                    r.lp,
-                    r.speed_m_s
-                ),
-                label: r
-                    .variant
-                    .replace(" + ", " and ")
-                    .replace(['(', ')'], "")
-                    .replace(' ', "_"),
-                response: &r.response,
+            extra.extend(ev.laws.rows.iter().map(|r| {
+                report_rec::ExtraStep {
+                    group: format!(
+                        "laws/{}/{}/{:.2}",
+                        r.study.replace([' ', '°'], "_"),
+                        r.lp,
+                        r.speed_m_s
+                    ),
+                    label: r
+                        .variant
+                        .replace(" + ", " and ")
+                        .replace(['(', ')'], "")
+                        .replace(' ', "_"),
+                    response: &r.response,
+                }
             }));
             let data = report_rec::ReportData {
                 title: format!("lolo-id evaluate --cases {cases}"),
