@@ -447,12 +447,23 @@ fn build(ex: Extracted, t0: u64, source: String, rate_hz: f64) -> Dataset {
     }
 }
 
-/// SHA-256 of the log files, for provenance.
+/// SHA-256 of the log files, for provenance: read through a buffer of 1 MiB, so that hashing
+/// a bag of tens of GB holds none of it in memory.
 pub fn log_hash(paths: &[PathBuf]) -> std::io::Result<String> {
     use sha2::{Digest, Sha256};
+    use std::io::Read;
     let mut h = Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
     for p in paths {
-        h.update(std::fs::read(p)?);
+        let mut file = std::fs::File::open(p)?;
+        loop {
+            match file.read(&mut buf) {
+                Ok(0) => break,
+                Ok(n) => h.update(&buf[..n]),
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(e),
+            }
+        }
     }
     Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
 }

@@ -1,6 +1,6 @@
-//! Reading ROS 2 MCAP logs: the file is read into memory, each channel is checked to carry
-//! CDR messages with a `ros2msg` schema, each schema is parsed once, and messages come out in
-//! log-time order.
+//! Reading ROS 2 MCAP logs: the file is memory-mapped and read a chunk at a time, each
+//! channel is checked to carry CDR messages with a `ros2msg` schema, each schema is parsed
+//! once, and messages come out in log-time order.
 //!
 //! Two ways through a file, chosen at open:
 //!
@@ -9,9 +9,18 @@
 //!   (the chunk index says which channels each chunk has) and overlap the wanted time range,
 //!   each chunk once, and merges chunks that overlap in time (rosbag2 files may have them).
 //! - **Linear**, when there is no summary (a recording that was cut short: the writer writes
-//!   the summary last), or it is damaged: open walks the records from the start, decompresses
-//!   every chunk once to learn its channels and times, and builds the same chunk list, so
+//!   the summary last), or it is damaged: open walks the records from the start and lists each
+//!   chunk's channels and times from the message indexes that follow it (decompressing the
+//!   chunk, once, only when they are missing or damaged), and builds the same chunk list, so
 //!   later reads are as selective as indexed ones.
+//!
+//! Memory stays bounded whatever the file's size (a day's bag with a camera or sidescan sonar
+//! is tens of GB): the file is mapped, not read, and the pages of a chunk are released
+//! ([`Storage::release`]) once it has been decompressed, as are those behind a walk over the
+//! file at open; only the chunks that overlap in log time are decompressed at once, and only
+//! the wanted messages are copied out of them (the others are skipped by their header). What
+//! stays resident is the chunks being merged and the messages not yet handed out: a few MB
+//! for a bag that is mostly large unrelated topics (docs/results.md, "Large bags").
 //!
 //! A field log is often the only copy of a sea trial, so damage loses as little as possible
 //! and says what was lost ([`McapLog::warnings`]): a truncated file yields every message of the
@@ -22,6 +31,7 @@
 
 use std::borrow::Cow;
 use std::collections::{BTreeMap, HashMap, HashSet};
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, PoisonError};
 
@@ -51,6 +61,13 @@ const MAX_PLAUSIBLE_CHUNK: u64 = 1 << 30;
 
 /// Top-level messages (a file written without chunks) are read in blocks of about this size.
 const LOOSE_BLOCK_BYTES: usize = 4 << 20;
+
+/// A walk over the file at open releases the pages behind it in steps of this many bytes.
+const RELEASE_STEP: usize = 16 << 20;
+
+/// Released ranges are widened to this alignment (a huge page, which the kernel's fault-around
+/// never crosses), so that pages mapped around a touched one go too.
+const RELEASE_ALIGN: usize = 2 << 20;
 
 /// How warnings and errors say that a damaged file gave nothing.
 const NOTHING_RECOVERED: &str = "no message could be recovered";
@@ -128,13 +145,109 @@ struct Notes {
     reported: HashSet<usize>,
 }
 
-/// An MCAP log held in memory.
+/// The bytes of a log: its file mapped read-only, or bytes handed in.
+enum Storage {
+    /// Pages come from the file (through the page cache) as they are touched, and count in the
+    /// resident set until [`Storage::release`] drops them.
+    Mapped(memmap2::Mmap),
+    Owned(Vec<u8>),
+}
+
+impl Storage {
+    /// Maps the file at `path` read-only.
+    fn map(path: &Path) -> std::io::Result<Storage> {
+        let file = std::fs::File::open(path)?;
+        // SAFETY: the map is read-only and private; it is undefined behaviour only if another
+        // process changes or shortens the file while it is mapped. A log is not rewritten in
+        // place, and a recording still being written only grows, past the mapped length. A
+        // file cut shorter meanwhile ends the process with SIGBUS (as with any mapping
+        // reader, e.g. ripgrep's).
+        let map = unsafe { memmap2::Mmap::map(&file)? };
+        Ok(Storage::Mapped(map))
+    }
+
+    /// Drops the pages of `range` (widened to [`RELEASE_ALIGN`]) from the resident set of a
+    /// mapped file; nothing for bytes in memory. Touched again, they are read again from the
+    /// page cache or the file, unchanged: this only bounds memory, never changes what is read.
+    fn release(&self, range: Range<usize>) {
+        #[cfg(unix)]
+        if let Storage::Mapped(map) = self {
+            let start = range.start / RELEASE_ALIGN * RELEASE_ALIGN;
+            let end = range.end.next_multiple_of(RELEASE_ALIGN).min(map.len());
+            if start < end {
+                // SAFETY: MADV_DONTNEED on a private read-only file mapping that was never
+                // written discards only clean copies of file pages; a later access reads the
+                // same bytes from the file again, so every borrow of the map stays valid.
+                // A failure only leaves the pages resident: it is ignored.
+                let _ = unsafe {
+                    map.unchecked_advise_range(
+                        memmap2::UncheckedAdvice::DontNeed,
+                        start,
+                        end - start,
+                    )
+                };
+            }
+        }
+        #[cfg(not(unix))]
+        let _ = range;
+    }
+
+    /// Releases all pages of a mapped file (at the end of open, after the walks over it).
+    fn release_all(&self) {
+        self.release(0..self.len());
+    }
+}
+
+impl std::ops::Deref for Storage {
+    type Target = [u8];
+
+    fn deref(&self) -> &[u8] {
+        match self {
+            Storage::Mapped(map) => map,
+            Storage::Owned(bytes) => bytes,
+        }
+    }
+}
+
+impl std::fmt::Debug for Storage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let kind = match self {
+            Storage::Mapped(_) => "Mapped",
+            Storage::Owned(_) => "Owned",
+        };
+        write!(f, "{kind}({} bytes)", self.len())
+    }
+}
+
+/// Releases the pages a walk over the file has passed, every [`RELEASE_STEP`] bytes, so that
+/// a walk over a file of tens of GB keeps a few MB of it resident.
+struct ReleaseBehind<'s> {
+    data: &'s Storage,
+    /// Where the pages not yet released start.
+    from: usize,
+}
+
+impl<'s> ReleaseBehind<'s> {
+    fn new(data: &'s Storage) -> Self {
+        ReleaseBehind { data, from: 0 }
+    }
+
+    /// The walk is at byte `pos`: what lies before it may go.
+    fn at(&mut self, pos: usize) {
+        if pos >= self.from.saturating_add(RELEASE_STEP) {
+            self.data.release(self.from..pos);
+            self.from = pos;
+        }
+    }
+}
+
+/// An MCAP log, its file mapped and read a chunk at a time.
 #[derive(Debug)]
 pub struct McapLog {
     path: PathBuf,
     /// The path as shown in errors.
     label: String,
-    data: Vec<u8>,
+    data: Storage,
     topics: Vec<TopicInfo>,
     channels: BTreeMap<u16, ChannelDef>,
     /// In the order reads visit them: by first log time, then by position in the file.
@@ -165,7 +278,8 @@ pub struct RawMessage<'a> {
 }
 
 impl McapLog {
-    /// Reads the file and lists its topics.
+    /// Maps the file and lists its topics (reading its summary, or walking its records when
+    /// it has none: see the module doc).
     pub fn open(path: impl AsRef<Path>) -> Result<Self, LogError> {
         Self::open_with(path, OpenOptions::default())
     }
@@ -173,14 +287,15 @@ impl McapLog {
     /// [`Self::open`] with options.
     pub fn open_with(path: impl AsRef<Path>, opts: OpenOptions) -> Result<Self, LogError> {
         let path = path.as_ref().to_path_buf();
-        let data = std::fs::read(&path).map_err(|source| LogError::Io {
+        let data = Storage::map(&path).map_err(|source| LogError::Io {
             path: path.display().to_string(),
             source,
         })?;
-        Self::from_bytes_with(path, data, opts)
+        Self::from_storage(path, data, opts)
     }
 
-    /// A log from bytes already in memory; `path` is only used in messages.
+    /// A log from bytes already in memory (e.g. made by a test); `path` is only used in
+    /// messages.
     pub fn from_bytes(path: impl Into<PathBuf>, data: Vec<u8>) -> Result<Self, LogError> {
         Self::from_bytes_with(path, data, OpenOptions::default())
     }
@@ -191,7 +306,12 @@ impl McapLog {
         data: Vec<u8>,
         opts: OpenOptions,
     ) -> Result<Self, LogError> {
-        let path = path.into();
+        Self::from_storage(path.into(), Storage::Owned(data), opts)
+    }
+
+    /// Opens the log in `data`: by its summary when usable, else by a walk over its records.
+    /// The pages the opening touched are released before it returns.
+    fn from_storage(path: PathBuf, data: Storage, opts: OpenOptions) -> Result<Self, LogError> {
         let label = path.display().to_string();
         check_magic(&label, &data)?;
         let mut warnings = Vec::new();
@@ -234,6 +354,7 @@ impl McapLog {
             Some(s) => Self::indexed(path, label, data, s, warnings),
             None => Self::linear(path, label, data, warnings)?,
         };
+        log.data.release_all();
         Ok(log)
     }
 
@@ -241,7 +362,7 @@ impl McapLog {
     fn indexed(
         path: PathBuf,
         label: String,
-        data: Vec<u8>,
+        data: Storage,
         s: Summary,
         mut warnings: Vec<String>,
     ) -> Self {
@@ -305,7 +426,7 @@ impl McapLog {
         };
         log.metadata = match metadata_from_index(&log.data, &metadata_indexes) {
             Some(m) => m,
-            None => metadata_by_walking(&log.data[..data_end]),
+            None => metadata_by_walking(&log.data, data_end),
         };
         let counts = counts.unwrap_or_else(|| log.count_messages());
         log.topics = list_topics(&log.channels, &counts);
@@ -316,7 +437,7 @@ impl McapLog {
     fn linear(
         path: PathBuf,
         label: String,
-        data: Vec<u8>,
+        data: Storage,
         mut warnings: Vec<String>,
     ) -> Result<Self, LogError> {
         let scan = Scan::run(&data);
@@ -351,11 +472,6 @@ impl McapLog {
 
     pub fn path(&self) -> &Path {
         &self.path
-    }
-
-    /// The file's bytes as read: to hash them (provenance) without reading the file again.
-    pub fn bytes(&self) -> &[u8] {
-        &self.data
     }
 
     /// Topics by channel id.
@@ -521,7 +637,7 @@ impl McapLog {
     }
 
     /// Per channel, the number of messages in the blocks (used when the summary does not
-    /// say): decompresses every chunk.
+    /// say): decompresses every chunk, one at a time.
     fn count_messages(&self) -> BTreeMap<u16, u64> {
         let mut counts = BTreeMap::new();
         for b in &self.blocks {
@@ -532,6 +648,7 @@ impl McapLog {
                 }
                 Ok(())
             });
+            self.data.release(b.offset..b.end);
             match res {
                 Ok(()) => {
                     for (id, n) in here {
@@ -743,12 +860,15 @@ fn metadata_from_index(data: &[u8], idx: &[(u64, u64)]) -> Option<Vec<(String, M
     Some(out)
 }
 
-/// Metadata records found by walking the top-level records of `data` (chunks are stepped
-/// over, not decompressed); the walk ends at the first damaged record.
-fn metadata_by_walking(data: &[u8]) -> Vec<(String, Metadata)> {
+/// Metadata records found by walking the top-level records of `data` up to `end` (chunks are
+/// stepped over, not decompressed); the walk ends at the first damaged record.
+fn metadata_by_walking(data: &Storage, end: usize) -> Vec<(String, Metadata)> {
     let mut out = Vec::new();
+    let mut behind = ReleaseBehind::new(data);
+    let data = &data[..end.min(data.len())];
     let mut pos = MAGIC.len();
     while let Some((opcode, body, next)) = record_at(data, pos) {
+        behind.at(pos);
         match opcode {
             op::METADATA => {
                 if let Ok(m) = parse_metadata(body) {
@@ -1118,18 +1238,20 @@ impl Summary {
 
     /// Per-channel message counts from the statistics, else from the message indexes (whose
     /// length gives the count without reading a chunk); `None` if neither is whole.
-    fn counts(&self, data: &[u8]) -> Option<BTreeMap<u16, u64>> {
+    fn counts(&self, data: &Storage) -> Option<BTreeMap<u16, u64>> {
         if let Some(st) = &self.stats {
             if st.message_count == 0 || !st.channel_message_counts.is_empty() {
                 return Some(st.channel_message_counts.clone());
             }
         }
         let mut counts = BTreeMap::new();
+        let mut behind = ReleaseBehind::new(data);
         for ci in &self.chunk_indexes {
             if ci.message_index_offsets.is_empty() {
                 return None;
             }
             for (&id, &offset) in &ci.message_index_offsets {
+                behind.at(usize::try_from(offset).ok()?);
                 let (opcode, body, _) = record_at(data, usize::try_from(offset).ok()?)?;
                 let mut r = Rd::new(body);
                 if opcode != op::MESSAGE_INDEX || r.u16("").ok()? != id {
@@ -1285,7 +1407,9 @@ impl BlockFinds {
 }
 
 impl Scan {
-    fn run(data: &[u8]) -> Scan {
+    fn run(storage: &Storage) -> Scan {
+        let data: &[u8] = storage;
+        let mut behind = ReleaseBehind::new(storage);
         let mut scan = Scan::default();
         let mut schemas: HashMap<u16, Arc<SchemaDef>> = HashMap::new();
         // Top-level messages since the last chunk, and where their run started.
@@ -1353,6 +1477,7 @@ impl Scan {
             })
         };
         while pos < data.len() {
+            behind.at(pos);
             let Some((opcode, body, next)) = record_at(data, pos) else {
                 break;
             };
@@ -1827,6 +1952,8 @@ impl<'a> RawMessages<'a> {
             }
             Ok(())
         });
+        // Its wanted messages are copied out: the chunk's pages may go.
+        log.data.release(block.offset..block.end);
         if let Err(e) = res {
             self.queue.truncate(base);
             log.warn_once(block.offset, || damaged_chunk(block, &e));

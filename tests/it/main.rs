@@ -2,11 +2,13 @@
 //! `cargo test --release --test it tune::`): end to end through the binary and the library, on
 //! the shipped log, on logs recorded here, and on the real ROS 2 bags of `../shared/data`.
 
+mod big_bag;
 mod common;
 
 mod calibration;
 mod fuzz;
 mod identify;
+mod large_bags;
 mod mcap_robustness;
 mod real_logs;
 mod record;

@@ -1,0 +1,234 @@
+//! A large bag, generated (never committed): the shipped log's messages, metadata and
+//! annotations, plus a large unrelated topic, camera images, written into the same chunks, the
+//! way a vehicle with a camera or a sonar records. Shared by the large-bag test
+//! (`tests/it/large_bags.rs`) and the benchmark (`benches/large_bag.rs`).
+
+use std::collections::BTreeMap;
+use std::io::BufWriter;
+use std::path::Path;
+
+use lolo_id::log::cdr::CdrWriter;
+use lolo_id::log::reader::McapLog;
+
+/// The unrelated topic.
+pub const IMAGE_TOPIC: &str = "/camera/image_raw";
+
+/// Pixels of one image: 1024 × 1024 mono8, 1 MiB.
+pub const IMAGE_SIDE: u32 = 1024;
+
+/// The `ros2msg` schema of `sensor_msgs/msg/Image`, as rosbag2 writes it.
+const IMAGE_SCHEMA: &str = "std_msgs/Header header
+uint32 height
+uint32 width
+string encoding
+uint8 is_bigendian
+uint32 step
+uint8[] data
+
+================================================================================
+MSG: std_msgs/Header
+builtin_interfaces/Time stamp
+string frame_id
+
+================================================================================
+MSG: builtin_interfaces/Time
+int32 sec
+uint32 nanosec
+";
+
+/// zstd level of the chunks: rosbag2's and the fast end of what recorders use.
+const ZSTD_LEVEL: i32 = 1;
+
+/// What was written.
+#[derive(Debug, Clone, Copy)]
+pub struct BigBag {
+    /// Size of the file, bytes.
+    pub bytes: u64,
+    /// Images written, and their rate (Hz).
+    pub images: u64,
+    pub image_hz: f64,
+    /// Messages of the source log written.
+    pub source_messages: u64,
+}
+
+/// Writes to `dst` every message of `src` (in its order, on channels of the same topics and
+/// schemas, with its metadata) and, between them, mono8 images of 1 MiB on [`IMAGE_TOPIC`] at
+/// the rate that makes the file about `target_bytes` long. The writer is the mcap crate's with
+/// its default 1 MiB chunks, so that each chunk holds an image and the source's messages of
+/// the same time: reading the source's topics must decompress every chunk, and skip the
+/// images inside.
+pub fn write_big_bag(src: &Path, dst: &Path, target_bytes: u64) -> BigBag {
+    let data = std::fs::read(src).expect("reading the source log");
+    let source = McapLog::open(src).expect("opening the source log");
+    let (t0, t1) = source.log_time_range().expect("a log with messages");
+    let duration_s = (t1 - t0) as f64 * 1e-9;
+    let image_hz = target_bytes as f64 / (compressed_image_bytes() as f64 * duration_s);
+    let file = std::fs::File::create(dst).expect("creating the large bag");
+    let mut w = mcap::WriteOptions::new()
+        .profile("ros2")
+        .compression(Some(mcap::Compression::Zstd))
+        .compression_level(ZSTD_LEVEL as u32)
+        .create(BufWriter::with_capacity(1 << 20, file))
+        .expect("an mcap writer");
+    let sid = w
+        .add_schema("sensor_msgs/msg/Image", "ros2msg", IMAGE_SCHEMA.as_bytes())
+        .expect("the image schema");
+    let camera = w
+        .add_channel(sid, IMAGE_TOPIC, "cdr", &BTreeMap::new())
+        .expect("the image channel");
+    let mut channels: BTreeMap<u16, u16> = BTreeMap::new();
+    let mut schemas: BTreeMap<u16, u16> = BTreeMap::new();
+    let mut bag = BigBag {
+        bytes: 0,
+        images: 0,
+        image_hz,
+        source_messages: 0,
+    };
+    for m in mcap::MessageStream::new(&data).expect("reading the source log") {
+        let m = m.expect("a message of the source log");
+        // The images due before this message.
+        while image_time(t0, bag.images, image_hz) <= m.log_time {
+            let t = image_time(t0, bag.images, image_hz);
+            let header = mcap::records::MessageHeader {
+                channel_id: camera,
+                sequence: bag.images as u32,
+                log_time: t,
+                publish_time: t,
+            };
+            w.write_to_known_channel(&header, &image_payload(bag.images, t))
+                .expect("writing an image");
+            bag.images += 1;
+        }
+        let ch = &m.channel;
+        let cid = match channels.get(&ch.id) {
+            Some(c) => *c,
+            None => {
+                let sid = match &ch.schema {
+                    Some(s) => *schemas.entry(s.id).or_insert_with(|| {
+                        w.add_schema(&s.name, &s.encoding, &s.data)
+                            .expect("a schema")
+                    }),
+                    None => 0,
+                };
+                let c = w
+                    .add_channel(sid, &ch.topic, &ch.message_encoding, &ch.metadata)
+                    .expect("a channel");
+                channels.insert(ch.id, c);
+                c
+            }
+        };
+        let header = mcap::records::MessageHeader {
+            channel_id: cid,
+            sequence: m.sequence,
+            log_time: m.log_time,
+            publish_time: m.publish_time,
+        };
+        w.write_to_known_channel(&header, &m.data)
+            .expect("writing a message");
+        bag.source_messages += 1;
+    }
+    for (name, metadata) in source.metadata().expect("the source's metadata") {
+        w.write_metadata(&mcap::records::Metadata { name, metadata })
+            .expect("writing metadata");
+    }
+    w.finish().expect("finishing the large bag");
+    drop(w);
+    bag.bytes = std::fs::metadata(dst).expect("the large bag").len();
+    bag
+}
+
+/// Log time (ns) of image `k`.
+fn image_time(t0: u64, k: u64, hz: f64) -> u64 {
+    t0 + (k as f64 * 1e9 / hz) as u64
+}
+
+/// An image's pixels: bands 64 rows high that move from frame to frame, in the high nibble,
+/// and sensor noise in the low one, so that zstd packs it to about two thirds, as it does
+/// real camera frames (it cannot pack noise).
+fn pixels(frame: u64) -> Vec<u8> {
+    let side = IMAGE_SIDE as usize;
+    let mut out = vec![0u8; side * side];
+    let mut noise = 0x9E37_79B9_7F4A_7C15u64 ^ frame.wrapping_mul(0xD1B5_4A32_D192_ED03);
+    for (y, row) in out.chunks_exact_mut(side).enumerate() {
+        for px in row.chunks_exact_mut(8) {
+            // xorshift64: eight pixels of noise a step.
+            noise ^= noise << 13;
+            noise ^= noise >> 7;
+            noise ^= noise << 17;
+            let level = ((y >> 6) as u64 + frame) as u8 << 4;
+            for (i, p) in px.iter_mut().enumerate() {
+                *p = level | ((noise >> (i * 8)) as u8 & 0x0F);
+            }
+        }
+    }
+    out
+}
+
+/// The CDR payload of image `frame` stamped `t_ns`.
+fn image_payload(frame: u64, t_ns: u64) -> Vec<u8> {
+    let mut c = CdrWriter::new();
+    c.i32((t_ns / 1_000_000_000) as i32)
+        .u32((t_ns % 1_000_000_000) as u32)
+        .string("camera")
+        .u32(IMAGE_SIDE)
+        .u32(IMAGE_SIDE)
+        .string("mono8")
+        .u8(0)
+        .u32(IMAGE_SIDE)
+        .sequence_len((IMAGE_SIDE * IMAGE_SIDE) as usize);
+    let mut payload = c.into_bytes();
+    payload.extend_from_slice(&pixels(frame));
+    payload
+}
+
+/// Bytes an image takes in a chunk (its zstd-compressed size).
+fn compressed_image_bytes() -> usize {
+    let payload = image_payload(0, 0);
+    zstd::bulk::compress(&payload, ZSTD_LEVEL)
+        .map(|c| c.len())
+        .unwrap_or(payload.len())
+}
+
+/// What a run of a child process took.
+#[derive(Debug)]
+pub struct Measured {
+    pub success: bool,
+    pub stdout: String,
+    pub stderr: String,
+    /// Peak resident set of the child (its `ru_maxrss`), bytes: file pages it mapped count
+    /// once touched, as do those of its heap.
+    pub peak_rss: u64,
+    pub wall_s: f64,
+}
+
+/// Runs `cmd` to its end, its output into files of `dir`, and measures it: the peak resident
+/// set comes from `wait4` on that one child, so that other children of the test process do
+/// not count (as they would in `getrusage(RUSAGE_CHILDREN)`).
+pub fn run_measured(mut cmd: std::process::Command, dir: &Path, name: &str) -> Measured {
+    let out_path = dir.join(format!("{name}.stdout"));
+    let err_path = dir.join(format!("{name}.stderr"));
+    let started = std::time::Instant::now();
+    let child = cmd
+        .stdin(std::process::Stdio::null())
+        .stdout(std::fs::File::create(&out_path).expect("a stdout file"))
+        .stderr(std::fs::File::create(&err_path).expect("a stderr file"))
+        .spawn()
+        .expect("the child starts");
+    let pid = child.id() as libc::pid_t;
+    let mut status = 0;
+    // SAFETY: an all-zero rusage is a valid value to be overwritten; `pid` is our child, not
+    // waited for elsewhere (std's `Child` does not wait on drop).
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    let waited = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
+    assert_eq!(waited, pid, "wait4: {}", std::io::Error::last_os_error());
+    let wall_s = started.elapsed().as_secs_f64();
+    drop(child);
+    Measured {
+        success: libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0,
+        stdout: std::fs::read_to_string(&out_path).unwrap_or_default(),
+        stderr: std::fs::read_to_string(&err_path).unwrap_or_default(),
+        // Linux gives kilobytes.
+        peak_rss: usage.ru_maxrss as u64 * 1024,
+        wall_s,
+    }
+}
