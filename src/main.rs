@@ -318,13 +318,19 @@ fn main() -> ExitCode {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
     let cli = Cli::parse();
-    match run(cli) {
+    let code = match run(cli) {
         Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::from(1)
         }
+    };
+    if std::env::var_os("LOLO_ID_TIMING").is_some() {
+        if let Some(bytes) = pipeline::peak_resident_bytes() {
+            eprintln!("timing: peak resident {:.1} MB", bytes as f64 / 1e6);
+        }
     }
+    code
 }
 
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {

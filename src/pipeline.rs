@@ -94,6 +94,16 @@ pub fn segments(ds: &Dataset, file: Option<&Path>) -> anyhow::Result<Segments> {
     }
 }
 
+/// The peak resident set of this process (Linux's `VmHWM`: heap, and file pages mapped once
+/// touched), bytes; `None` where the system does not say. What `LOLO_ID_TIMING=1` prints at
+/// the end of a command, to check the memory a large bag takes (docs/results.md).
+pub fn peak_resident_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
 /// Segment and estimate.
 pub fn estimate_models(
     input: &Input,

@@ -62,8 +62,12 @@ const MAX_PLAUSIBLE_CHUNK: u64 = 1 << 30;
 /// Top-level messages (a file written without chunks) are read in blocks of about this size.
 const LOOSE_BLOCK_BYTES: usize = 4 << 20;
 
-/// A walk over the file at open releases the pages behind it in steps of this many bytes.
+/// A walk over the file at open releases the pages it touched once they span this many
+/// bytes, or once it touched [`RELEASE_TOUCHES`] places: each touch maps up to 64 KiB around
+/// it (the kernel's fault-around), so a walk that reads only the record headers of a 10 GB
+/// bag would otherwise keep hundreds of MB of it resident.
 const RELEASE_STEP: usize = 16 << 20;
+const RELEASE_TOUCHES: u32 = 256;
 
 /// Released ranges are widened to this alignment (a huge page, which the kernel's fault-around
 /// never crosses), so that pages mapped around a touched one go too.
@@ -219,24 +223,36 @@ impl std::fmt::Debug for Storage {
     }
 }
 
-/// Releases the pages a walk over the file has passed, every [`RELEASE_STEP`] bytes, so that
-/// a walk over a file of tens of GB keeps a few MB of it resident.
+/// Releases the pages a walk over the file has touched, every [`RELEASE_STEP`] bytes or
+/// [`RELEASE_TOUCHES`] touches, so that a walk over a file of tens of GB keeps a few MB of it
+/// resident.
 struct ReleaseBehind<'s> {
     data: &'s Storage,
-    /// Where the pages not yet released start.
-    from: usize,
+    /// The span of the places touched since the last release (`lo > hi` when none), and
+    /// their number.
+    lo: usize,
+    hi: usize,
+    touches: u32,
 }
 
 impl<'s> ReleaseBehind<'s> {
     fn new(data: &'s Storage) -> Self {
-        ReleaseBehind { data, from: 0 }
+        ReleaseBehind {
+            data,
+            lo: usize::MAX,
+            hi: 0,
+            touches: 0,
+        }
     }
 
-    /// The walk is at byte `pos`: what lies before it may go.
+    /// The walk reads at byte `pos` (now, or it just did).
     fn at(&mut self, pos: usize) {
-        if pos >= self.from.saturating_add(RELEASE_STEP) {
-            self.data.release(self.from..pos);
-            self.from = pos;
+        self.lo = self.lo.min(pos);
+        self.hi = self.hi.max(pos);
+        self.touches += 1;
+        if self.hi - self.lo >= RELEASE_STEP || self.touches >= RELEASE_TOUCHES {
+            self.data.release(self.lo..self.hi.saturating_add(1));
+            *self = ReleaseBehind::new(self.data);
         }
     }
 }
@@ -381,7 +397,9 @@ impl McapLog {
             channels.insert(id, ChannelDef { schema, ..ch });
         }
         let mut blocks = Vec::new();
+        let mut behind = ReleaseBehind::new(&data);
         for ci in &chunk_indexes {
+            behind.at(usize::try_from(ci.chunk_start_offset).unwrap_or(usize::MAX));
             match check_chunk_index(&data, ci, data_end) {
                 Ok(end) => blocks.push(Block {
                     offset: ci.chunk_start_offset as usize,

@@ -155,7 +155,7 @@ fn pixels(frame: u64) -> Vec<u8> {
             noise ^= noise << 13;
             noise ^= noise >> 7;
             noise ^= noise << 17;
-            let level = ((y >> 6) as u64 + frame) as u8 << 4;
+            let level = (((y >> 6) as u64 + frame) as u8) << 4;
             for (i, p) in px.iter_mut().enumerate() {
                 *p = level | ((noise >> (i * 8)) as u8 & 0x0F);
             }
@@ -195,40 +195,35 @@ pub struct Measured {
     pub success: bool,
     pub stdout: String,
     pub stderr: String,
-    /// Peak resident set of the child (its `ru_maxrss`), bytes: file pages it mapped count
-    /// once touched, as do those of its heap.
+    /// Peak resident set of the child, bytes, as it reports it on stderr (`timing: peak
+    /// resident N MB`, its `VmHWM`: heap, and file pages mapped once touched).
     pub peak_rss: u64,
     pub wall_s: f64,
 }
 
-/// Runs `cmd` to its end, its output into files of `dir`, and measures it: the peak resident
-/// set comes from `wait4` on that one child, so that other children of the test process do
-/// not count (as they would in `getrusage(RUSAGE_CHILDREN)`).
-pub fn run_measured(mut cmd: std::process::Command, dir: &Path, name: &str) -> Measured {
-    let out_path = dir.join(format!("{name}.stdout"));
-    let err_path = dir.join(format!("{name}.stderr"));
+/// Runs `cmd` to its end (with `LOLO_ID_TIMING=1`, so that lolo-id reports its peak resident
+/// set) and measures it. The peak is the child's own word: the `ru_maxrss` that `wait4` gives
+/// of a child also counts its parent's peak (Linux carries the high-water mark of the memory
+/// the child had before its exec, the parent's), the test process's here.
+pub fn run_measured(mut cmd: std::process::Command) -> Measured {
     let started = std::time::Instant::now();
-    let child = cmd
+    let out = cmd
+        .env("LOLO_ID_TIMING", "1")
         .stdin(std::process::Stdio::null())
-        .stdout(std::fs::File::create(&out_path).expect("a stdout file"))
-        .stderr(std::fs::File::create(&err_path).expect("a stderr file"))
-        .spawn()
-        .expect("the child starts");
-    let pid = child.id() as libc::pid_t;
-    let mut status = 0;
-    // SAFETY: an all-zero rusage is a valid value to be overwritten; `pid` is our child, not
-    // waited for elsewhere (std's `Child` does not wait on drop).
-    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
-    let waited = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
-    assert_eq!(waited, pid, "wait4: {}", std::io::Error::last_os_error());
+        .output()
+        .expect("the child runs");
     let wall_s = started.elapsed().as_secs_f64();
-    drop(child);
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    let peak_mb: Option<f64> = stderr
+        .lines()
+        .find_map(|l| l.strip_prefix("timing: peak resident "))
+        .and_then(|l| l.strip_suffix(" MB"))
+        .and_then(|n| n.parse().ok());
     Measured {
-        success: libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0,
-        stdout: std::fs::read_to_string(&out_path).unwrap_or_default(),
-        stderr: std::fs::read_to_string(&err_path).unwrap_or_default(),
-        // Linux gives kilobytes.
-        peak_rss: usage.ru_maxrss as u64 * 1024,
+        success: out.status.success(),
+        stdout: String::from_utf8_lossy(&out.stdout).to_string(),
+        peak_rss: (peak_mb.unwrap_or(f64::NAN) * 1e6) as u64,
+        stderr,
         wall_s,
     }
 }

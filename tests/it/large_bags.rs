@@ -28,11 +28,19 @@ fn bag_bytes() -> u64 {
 }
 
 /// `lolo-id ARGS`, measured.
-fn lolo_id(dir: &Path, name: &str, args: &[&str]) -> Measured {
+fn lolo_id(name: &str, args: &[&str]) -> Measured {
     let mut cmd = bin();
     cmd.args(args);
-    let m = run_measured(cmd, dir, name);
-    assert!(m.success, "lolo-id {args:?} failed:\n{}\n{}", m.stdout, m.stderr);
+    let m = run_measured(cmd);
+    assert!(
+        m.success,
+        "lolo-id {args:?} failed:\n{}\n{}",
+        m.stdout, m.stderr
+    );
+    assert!(
+        m.peak_rss > 0,
+        "lolo-id {args:?} did not report its peak resident set"
+    );
     eprintln!(
         "{name}: peak resident {:.0} MB, {:.1} s",
         m.peak_rss as f64 / 1e6,
@@ -100,8 +108,14 @@ fn a_large_bag_is_read_in_bounded_memory_and_gives_the_shipped_logs_models() {
     // Estimate from both: the images change nothing, and the large bag's memory stays small.
     let (small_models, big_models) = (dir.join("run.models.json"), dir.join("big.models.json"));
     let s = |p: &Path| p.to_str().unwrap().to_string();
-    lolo_id(&dir, "estimate-shipped", &["estimate", &s(&small), "-o", &s(&small_models)]);
-    let m = lolo_id(&dir, "estimate-large", &["estimate", &s(&big), "-o", &s(&big_models)]);
+    lolo_id(
+        "estimate-shipped",
+        &["estimate", &s(&small), "-o", &s(&small_models)],
+    );
+    let m = lolo_id(
+        "estimate-large",
+        &["estimate", &s(&big), "-o", &s(&big_models)],
+    );
     assert!(
         m.peak_rss < PEAK_RSS_LIMIT,
         "estimate on a {} MB bag peaked at {} MB resident",
@@ -126,7 +140,7 @@ fn a_large_bag_is_read_in_bounded_memory_and_gives_the_shipped_logs_models() {
         .set_len(cut)
         .unwrap();
     let segs = dir.join("cut.segments.json");
-    let m = lolo_id(&dir, "segment-cut", &["segment", &s(&big), "-o", &s(&segs)]);
+    let m = lolo_id("segment-cut", &["segment", &s(&big), "-o", &s(&segs)]);
     assert!(
         m.peak_rss < PEAK_RSS_LIMIT,
         "segment on the cut bag peaked at {} MB resident",
