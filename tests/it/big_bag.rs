@@ -3,9 +3,11 @@
 //! way a vehicle with a camera or a sonar records. Shared by the large-bag test
 //! (`tests/it/large_bags.rs`) and the benchmark (`benches/large_bag.rs`).
 
+use std::cell::Cell;
 use std::collections::BTreeMap;
-use std::io::BufWriter;
+use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::Path;
+use std::rc::Rc;
 
 use lolo_id::log::cdr::CdrWriter;
 use lolo_id::log::reader::McapLog;
@@ -37,7 +39,7 @@ uint32 nanosec
 ";
 
 /// zstd level of the chunks: rosbag2's and the fast end of what recorders use.
-const ZSTD_LEVEL: i32 = 1;
+const ZSTD_LEVEL: u32 = 1;
 
 /// What was written.
 #[derive(Debug, Clone, Copy)]
@@ -53,7 +55,8 @@ pub struct BigBag {
 
 /// Writes to `dst` every message of `src` (in its order, on channels of the same topics and
 /// schemas, with its metadata) and, between them, mono8 images of 1 MiB on [`IMAGE_TOPIC`] at
-/// the rate that makes the file about `target_bytes` long. The writer is the mcap crate's with
+/// the rate that makes the file about `target_bytes` long (an image is written whenever the
+/// file is shorter than that share of `target_bytes` which the log time has reached). The writer is the mcap crate's with
 /// its default 1 MiB chunks, so that each chunk holds an image and the source's messages of
 /// the same time: reading the source's topics must decompress every chunk, and skip the
 /// images inside.
@@ -61,34 +64,30 @@ pub fn write_big_bag(src: &Path, dst: &Path, target_bytes: u64) -> BigBag {
     let data = std::fs::read(src).expect("reading the source log");
     let source = McapLog::open(src).expect("opening the source log");
     let (t0, t1) = source.log_time_range().expect("a log with messages");
-    let duration_s = (t1 - t0) as f64 * 1e-9;
-    let image_hz = target_bytes as f64 / (compressed_image_bytes() as f64 * duration_s);
+    let duration_ns = (t1 - t0).max(1) as f64;
     let file = std::fs::File::create(dst).expect("creating the large bag");
-    let mut w = mcap::WriteOptions::new()
-        .profile("ros2")
-        .compression(Some(mcap::Compression::Zstd))
-        .compression_level(ZSTD_LEVEL as u32)
-        .create(BufWriter::with_capacity(1 << 20, file))
-        .expect("an mcap writer");
-    let sid = w
-        .add_schema("sensor_msgs/msg/Image", "ros2msg", IMAGE_SCHEMA.as_bytes())
-        .expect("the image schema");
-    let camera = w
-        .add_channel(sid, IMAGE_TOPIC, "cdr", &BTreeMap::new())
-        .expect("the image channel");
+    let written = Rc::new(Cell::new(0));
+    let out = Counting {
+        inner: BufWriter::with_capacity(1 << 20, file),
+        pos: 0,
+        end: written.clone(),
+    };
+    let mut w = writer_options().create(out).expect("an mcap writer");
+    let camera = add_camera(&mut w);
     let mut channels: BTreeMap<u16, u16> = BTreeMap::new();
     let mut schemas: BTreeMap<u16, u16> = BTreeMap::new();
     let mut bag = BigBag {
         bytes: 0,
         images: 0,
-        image_hz,
+        image_hz: 0.0,
         source_messages: 0,
     };
     for m in mcap::MessageStream::new(&data).expect("reading the source log") {
         let m = m.expect("a message of the source log");
-        // The images due before this message.
-        while image_time(t0, bag.images, image_hz) <= m.log_time {
-            let t = image_time(t0, bag.images, image_hz);
+        // An image, if the file is behind its share of the target.
+        let share = (m.log_time.saturating_sub(t0)) as f64 / duration_ns;
+        if (written.get() as f64) < share * target_bytes as f64 {
+            let t = m.log_time;
             let header = mcap::records::MessageHeader {
                 channel_id: camera,
                 sequence: bag.images as u32,
@@ -134,16 +133,57 @@ pub fn write_big_bag(src: &Path, dst: &Path, target_bytes: u64) -> BigBag {
     w.finish().expect("finishing the large bag");
     drop(w);
     bag.bytes = std::fs::metadata(dst).expect("the large bag").len();
+    bag.image_hz = bag.images as f64 / (duration_ns * 1e-9);
     bag
 }
 
-/// Log time (ns) of image `k`.
-fn image_time(t0: u64, k: u64, hz: f64) -> u64 {
-    t0 + (k as f64 * 1e9 / hz) as u64
+/// How the bag is written: the mcap crate's defaults (1 MiB chunks) with zstd.
+fn writer_options() -> mcap::WriteOptions {
+    mcap::WriteOptions::new()
+        .profile("ros2")
+        .compression(Some(mcap::Compression::Zstd))
+        .compression_level(ZSTD_LEVEL)
+}
+
+/// The camera's schema and channel: the channel id.
+fn add_camera<W: std::io::Write + std::io::Seek>(w: &mut mcap::Writer<W>) -> u16 {
+    let sid = w
+        .add_schema("sensor_msgs/msg/Image", "ros2msg", IMAGE_SCHEMA.as_bytes())
+        .expect("the image schema");
+    w.add_channel(sid, IMAGE_TOPIC, "cdr", &BTreeMap::new())
+        .expect("the image channel")
+}
+
+/// A writer that counts the bytes it was given (up to the farthest position written), for
+/// [`write_big_bag`] to follow the size of the file as the chunks are flushed.
+struct Counting<W> {
+    inner: W,
+    pos: u64,
+    end: Rc<Cell<u64>>,
+}
+
+impl<W: Write> Write for Counting<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.pos += n as u64;
+        self.end.set(self.end.get().max(self.pos));
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+impl<W: Seek> Seek for Counting<W> {
+    fn seek(&mut self, to: SeekFrom) -> std::io::Result<u64> {
+        self.pos = self.inner.seek(to)?;
+        Ok(self.pos)
+    }
 }
 
 /// An image's pixels: bands 64 rows high that move from frame to frame, in the high nibble,
-/// and sensor noise in the low one, so that zstd packs it to about two thirds, as it does
+/// and sensor noise in the low one, so that zstd packs it to a little over half, as it does
 /// real camera frames (it cannot pack noise).
 fn pixels(frame: u64) -> Vec<u8> {
     let side = IMAGE_SIDE as usize;
@@ -179,14 +219,6 @@ fn image_payload(frame: u64, t_ns: u64) -> Vec<u8> {
     let mut payload = c.into_bytes();
     payload.extend_from_slice(&pixels(frame));
     payload
-}
-
-/// Bytes an image takes in a chunk (its zstd-compressed size).
-fn compressed_image_bytes() -> usize {
-    let payload = image_payload(0, 0);
-    zstd::bulk::compress(&payload, ZSTD_LEVEL)
-        .map(|c| c.len())
-        .unwrap_or(payload.len())
 }
 
 /// What a run of a child process took.
