@@ -408,7 +408,7 @@ impl McapLog {
                     start_ns: ci.start_ns,
                     end_ns: ci.end_ns,
                     channels: (!ci.message_index_offsets.is_empty())
-                        .then(|| ci.message_index_offsets.keys().copied().collect()),
+                        .then(|| ci.message_index_offsets.iter().map(|&(id, _)| id).collect()),
                     indexed: Some((
                         ci.compression.clone(),
                         ci.compressed_size,
@@ -1215,7 +1215,9 @@ struct ChunkIndexRec {
     end_ns: u64,
     chunk_start_offset: u64,
     chunk_length: u64,
-    message_index_offsets: BTreeMap<u16, u64>,
+    /// `(channel id, offset of its message index record)`, sorted by channel id: a vector,
+    /// not a map, as a bag of tens of GB has tens of thousands of these.
+    message_index_offsets: Vec<(u16, u64)>,
     compression: String,
     compressed_size: u64,
     uncompressed_size: u64,
@@ -1249,8 +1251,8 @@ impl Summary {
             && !self.channels.is_empty()
             && self.chunk_indexes.iter().all(|ci| {
                 ci.message_index_offsets
-                    .keys()
-                    .all(|id| self.channels.contains_key(id))
+                    .iter()
+                    .all(|(id, _)| self.channels.contains_key(id))
             })
     }
 
@@ -1268,7 +1270,7 @@ impl Summary {
             if ci.message_index_offsets.is_empty() {
                 return None;
             }
-            for (&id, &offset) in &ci.message_index_offsets {
+            for &(id, offset) in &ci.message_index_offsets {
                 behind.at(usize::try_from(offset).ok()?);
                 let (opcode, body, _) = record_at(data, usize::try_from(offset).ok()?)?;
                 let mut r = Rd::new(body);
@@ -1343,9 +1345,12 @@ fn parse_chunk_index(body: &[u8]) -> Result<ChunkIndexRec, String> {
     let end_ns = r.u64("message end time")?;
     let chunk_start_offset = r.u64("chunk start offset")?;
     let chunk_length = r.u64("chunk length")?;
-    let message_index_offsets = r.map("message index offsets", |r| {
-        Ok((r.u16("channel id")?, r.u64("offset")?))
-    })?;
+    let message_index_offsets = r
+        .map("message index offsets", |r| {
+            Ok((r.u16("channel id")?, r.u64("offset")?))
+        })?
+        .into_iter()
+        .collect();
     let _message_index_length = r.u64("message index length")?;
     let compression = r.string("compression")?;
     let compressed_size = r.u64("compressed size")?;
