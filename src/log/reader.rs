@@ -19,8 +19,8 @@
 //! ([`Storage::release`]) once it has been decompressed, as are those behind a walk over the
 //! file at open; only the chunks that overlap in log time are decompressed at once, and only
 //! the wanted messages are copied out of them (the others are skipped by their header). What
-//! stays resident is the chunks being merged and the messages not yet handed out: a few MB
-//! for a bag that is mostly large unrelated topics (docs/results.md, "Large bags").
+//! stays resident is the chunk list, the chunks being merged and the messages not yet handed
+//! out: 28 MB for a 10 GB bag that is mostly camera images (docs/results.md, "Large bags").
 //!
 //! A field log is often the only copy of a sea trial, so damage loses as little as possible
 //! and says what was lost ([`McapLog::warnings`]): a truncated file yields every message of the

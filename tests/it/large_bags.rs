@@ -13,9 +13,9 @@ use lolo_id::log::reader::McapLog;
 use crate::big_bag::{run_measured, write_big_bag, BigBag, Measured, IMAGE_TOPIC};
 use crate::common::{bin, shipped_log, tmp};
 
-/// The goal for a 10 GB bag; the reader's resident set does not grow with the
-/// file, so a 1 GB bag must stay under it too (it peaks at about 50 MB here, the whole
-/// file's size before the change).
+/// The goal for a 10 GB bag; the reader's resident set does not grow with the size of
+/// the chunks, so a 1 GB bag must stay under it too (`estimate` peaks at about 41 MB here;
+/// before, the reader held the whole file, 1 GB).
 const PEAK_RSS_LIMIT: u64 = 250_000_000;
 
 /// Size of the generated bag: 1 GB by default, a few seconds to write and to read.
