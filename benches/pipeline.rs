@@ -39,7 +39,10 @@ fn main() {
         .iter()
         .filter(|r| !r.verdict.starts_with("shown"))
         .collect();
-    let met = judged.iter().filter(|r| r.verdict.starts_with("met")).count();
+    let met = judged
+        .iter()
+        .filter(|r| r.verdict.starts_with("met"))
+        .count();
     let holds = ev.laws.findings.iter().filter(|f| f.holds).count();
     println!(
         "evaluate --cases all: {:.2} s (target < 30 s), {met}/{} loop-cases met, {holds}/{} claims of the laws' studies hold",
