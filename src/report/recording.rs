@@ -420,6 +420,38 @@ fn log_response(
     Ok(())
 }
 
+/// The fin loops' gains at each scheduled speed (what the autopilot runs there, when the
+/// schedule is on).
+fn schedule_markdown(t: &TuneResult) -> String {
+    if t.schedule.is_empty() {
+        return String::new();
+    }
+    let mut md = String::from(
+        "\n| u m/s | pitch kp ki kd | depth kp ki | heading kp ki kd |\n|---|---|---|---|\n",
+    );
+    let three = |p: Option<crate::tune::design::ParallelPid>| {
+        p.map(|p| format!("{:.3} {:.4} {:.3}", p.kp, p.ki, p.kd))
+            .unwrap_or_else(|| "-".into())
+    };
+    for r in &t.schedule {
+        md.push_str(&format!(
+            "| {:.2} | {} | {} | {} |\n",
+            r.speed_m_s,
+            three(r.pitch),
+            r.depth
+                .map(|p| format!("{:.4} {:.5}", p.kp, p.ki))
+                .unwrap_or_else(|| "-".into()),
+            three(r.heading)
+        ));
+    }
+    let on = t.gains.schedule.is_some_and(|s| s.enabled);
+    md.push_str(&format!(
+        "\nThe autopilot {} the schedule from the measured speed.\n",
+        if on { "applies" } else { "does not apply" }
+    ));
+    md
+}
+
 fn log_tuning(rec: &RecordingStream, t: &TuneResult) -> anyhow::Result<()> {
     for l in &t.loops {
         if let Some(r) = &l.reference {
@@ -492,6 +524,7 @@ fn log_tuning(rec: &RecordingStream, t: &TuneResult) -> anyhow::Result<()> {
         md.push_str(&format!("- {src}\n"));
     }
     md.push_str(&format!("\nSchedule: {}\n", t.schedule_law));
+    md.push_str(&schedule_markdown(t));
     md.push_str("\n## Laws\n\n");
     for n in &t.laws.notes {
         md.push_str(&format!("- {n}\n"));
