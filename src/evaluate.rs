@@ -351,6 +351,7 @@ fn explain_limit_rows(rows: &mut [CaseRow]) {
     }
 }
 
+/// A number with `p` decimals, `-` when it is not finite.
 fn f(v: f64, p: usize) -> String {
     if v.is_finite() {
         format!("{v:.p$}")

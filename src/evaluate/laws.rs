@@ -5,6 +5,7 @@
 
 use serde::Serialize;
 
+use super::f;
 use crate::control::laws::{Allocation, Law};
 use crate::control::GainSet;
 use crate::sim::steps::{run_step, Response, StepTest, TruthPlant};
@@ -134,6 +135,24 @@ fn with_allocation(g: &GainSet, mode: Allocation) -> Option<GainSet> {
     Some(g)
 }
 
+/// The heading step and the gains with the allocation in `mode`; none (said so) without a
+/// heading loop or an allocation (no θ4).
+fn heading_with(
+    cx: &Cx,
+    mode: Allocation,
+    study: &str,
+    out: &mut LawStudies,
+) -> Option<(StepTest, GainSet)> {
+    let found = step_of(cx, "heading").zip(with_allocation(&cx.tuned.gains, mode));
+    if found.is_none() {
+        out.findings.push(not_run(
+            study,
+            "no heading gains with a heading allocation (θ4)",
+        ));
+    }
+    found
+}
+
 fn rudder_only(g: &GainSet) -> GainSet {
     let mut g = g.clone();
     g.heading_allocation = None;
@@ -144,14 +163,7 @@ fn rudder_only(g: &GainSet) -> GainSet {
 /// (scheduled) against rudders and Δn.
 fn differential_drive(cx: &Cx, out: &mut LawStudies) {
     const STUDY: &str = "differential drive at low speed";
-    let (Some(base), Some(combined)) = (
-        step_of(cx, "heading"),
-        with_allocation(&cx.tuned.gains, Allocation::Combined),
-    ) else {
-        out.findings.push(not_run(
-            STUDY,
-            "no heading gains with a heading allocation (θ4)",
-        ));
+    let Some((base, combined)) = heading_with(cx, Allocation::Combined, STUDY, out) else {
         return;
     };
     let design_u = base.u0;
@@ -197,14 +209,7 @@ fn differential_drive(cx: &Cx, out: &mut LawStudies) {
 /// the propeller difference alone must.
 fn rudder_stuck(cx: &Cx, out: &mut LawStudies) -> anyhow::Result<()> {
     const STUDY: &str = "rudders stuck at 0°";
-    let (Some(test), Some(diff)) = (
-        step_of(cx, "heading"),
-        with_allocation(&cx.tuned.gains, Allocation::Differential),
-    ) else {
-        out.findings.push(not_run(
-            STUDY,
-            "no heading gains with a heading allocation (θ4)",
-        ));
+    let Some((test, diff)) = heading_with(cx, Allocation::Differential, STUDY, out) else {
         return Ok(());
     };
     let (_, params) = Scenario::resolve("rudder-stuck")?;
@@ -402,14 +407,6 @@ fn secs(v: f64) -> String {
         format!("{v:.0}")
     } else {
         "never".into()
-    }
-}
-
-fn f(v: f64, p: usize) -> String {
-    if v.is_finite() {
-        format!("{v:.p$}")
-    } else {
-        "-".into()
     }
 }
 
