@@ -342,6 +342,7 @@ pub fn tune_summary(t: &crate::tune::TuneResult) -> String {
             );
         }
     }
+    let _ = writeln!(out, "laws: {}", laws_line(&t.gains));
     let lim = &t.plants.limits;
     let _ = writeln!(out, "limits: {}", lim.sources.join(", "));
     for g in &lim.guessed {
@@ -353,6 +354,44 @@ pub fn tune_summary(t: &crate::tune::TuneResult) -> String {
         }
     }
     out
+}
+
+/// What the autopilot runs beyond the PIDs, on one line.
+pub fn laws_line(g: &crate::control::GainSet) -> String {
+    let schedule = match g.schedule {
+        Some(s) if s.enabled => format!(
+            "schedule on ({:.2}–{:.2} m/s around {:.2})",
+            s.min_speed_m_s, s.max_speed_m_s, s.design_speed_m_s
+        ),
+        Some(_) => "schedule written, off".into(),
+        None => "no schedule".into(),
+    };
+    let heading = g
+        .heading_allocation
+        .map(|a| {
+            format!(
+                "heading by {} (Δn ≤ {:.0} RPM)",
+                a.mode.as_str(),
+                a.max_dn_rpm
+            )
+        })
+        .unwrap_or_else(|| "heading by the rudders".into());
+    let fl = &g.feedback_linearisation;
+    format!(
+        "{schedule}; {heading}; speed {}{}; pitch {}{}",
+        g.speed.law.as_str(),
+        if fl.speed.is_some() {
+            " (linearised law written)"
+        } else {
+            ""
+        },
+        g.pitch.law.as_str(),
+        if fl.pitch.is_some() {
+            " (linearised law written)"
+        } else {
+            ""
+        },
+    )
 }
 
 /// The actuator models the data chose, on one line.
