@@ -8,6 +8,7 @@
 // `!(x > 0.0)` is how a check also refuses NaN; index loops over the 3 axes read like the equations.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
+pub mod adaptive;
 pub mod control;
 pub mod doctor;
 pub mod evaluate;

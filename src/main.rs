@@ -105,6 +105,13 @@ enum Command {
         /// Overwrite an existing output
         #[arg(long)]
         force: bool,
+        /// Fly adaptively (indirect adaptive control, docs/guide/adaptive.md) over the offline
+        /// models in this file (from `estimate`); decisions are published on /lolo_id/adaptive
+        #[arg(long, value_name = "MODELS")]
+        adaptive: Option<PathBuf>,
+        /// Turn on the plan's small setpoint dither (its [dither] amplitudes, or the defaults)
+        #[arg(long)]
+        dither: bool,
     },
     /// Cut a log into maneuvers (from its annotations, or detected from the data)
     Segment {
@@ -393,6 +400,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             noise,
             gains,
             force,
+            adaptive,
+            dither,
         } => {
             let opts = RecordOptions {
                 output,
@@ -402,6 +411,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 noise,
                 gains,
                 force,
+                adaptive,
+                dither,
             };
             cmd_record(&opts)
         }

@@ -6,7 +6,13 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
+use anyhow::Context;
+
+use crate::adaptive::{AdaptiveConfig, Adapter};
 use crate::control::GainSet;
+use crate::ident::Models;
+use crate::sim::run::VehicleChange;
+use crate::tune::spec::Spec;
 use crate::log::lolo::{LogWriter, WriteSummary, FRAME_CONVENTION};
 use crate::sim::{self, ManeuverKind, Plan, RunSummary, SimConfig};
 use crate::vehicle::sensors::NoiseConfig;
@@ -22,6 +28,10 @@ pub struct RecordOptions {
     pub noise: String,
     pub gains: Option<PathBuf>,
     pub force: bool,
+    /// Fly adaptively over the offline models in this file (from `estimate`).
+    pub adaptive: Option<PathBuf>,
+    /// Turn on the plan's dither (its `[dither]`, or the default amplitudes).
+    pub dither: bool,
 }
 
 impl Default for RecordOptions {
@@ -34,6 +44,8 @@ impl Default for RecordOptions {
             noise: "default".into(),
             gains: None,
             force: false,
+            adaptive: None,
+            dither: false,
         }
     }
 }
@@ -52,9 +64,25 @@ pub struct RecordSummary {
 /// The simulation set up from the options, before anything is written.
 pub fn prepare(opts: &RecordOptions) -> anyhow::Result<(SimConfig, Scenario)> {
     let (scenario, params) = Scenario::resolve(&opts.scenario)?;
-    let plan = plan_for(&opts.plan, &scenario, &params)?;
+    let mut plan = plan_for(&opts.plan, &scenario, &params)?;
+    if opts.dither {
+        plan.dither.get_or_insert_with(Default::default).enabled = true;
+    }
     let (_, noise) = NoiseConfig::resolve(&opts.noise)?;
     let gains = gains_for(opts.gains.as_deref(), &scenario)?;
+    let adaptive = match &opts.adaptive {
+        Some(models) => Some(adapter_for(models, &gains)?),
+        None => None,
+    };
+    let changes = scenario
+        .changes_over(&params)?
+        .into_iter()
+        .map(|(at_s, p, what)| VehicleChange {
+            at_s,
+            vehicle: Vehicle::new(p),
+            what,
+        })
+        .collect();
     let cfg = SimConfig {
         vehicle: Vehicle::new(params),
         plan,
@@ -63,8 +91,26 @@ pub fn prepare(opts: &RecordOptions) -> anyhow::Result<(SimConfig, Scenario)> {
         seed: opts.seed,
         start_time_ns: sim::run::DEFAULT_START_NS,
         truth_rate_hz: 10.0,
+        adaptive,
+        changes,
     };
     Ok((cfg, scenario))
+}
+
+/// The adaptive controller over the offline models in `path`, flying `gains` first: the
+/// offline design (the default spec) gives each loop's plant, bounds and ω.
+fn adapter_for(path: &Path, gains: &GainSet) -> anyhow::Result<Adapter> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading the models file {}", path.display()))?;
+    let models: Models = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not a models file", path.display()))?;
+    crate::tune::check_models(&models)?;
+    let tuned = crate::tune::tune(&models, &Spec::default(), gains);
+    let a = Adapter::new(AdaptiveConfig::default(), &tuned, gains);
+    if let Some(why) = a.disabled() {
+        eprintln!("note: {why}");
+    }
+    Ok(a)
 }
 
 /// The plan as this vehicle flies it: a built-in plan adapted as the scenario says (RPM
@@ -151,7 +197,13 @@ pub fn record(
 ) -> anyhow::Result<RecordSummary> {
     let started = Instant::now();
     let (cfg, scenario) = prepare(opts)?;
-    let mut writer = LogWriter::create(&opts.output, opts.force, &cfg.vehicle.params, &cfg.noise)?;
+    let mut writer = LogWriter::create_adaptive(
+        &opts.output,
+        opts.force,
+        &cfg.vehicle.params,
+        &cfg.noise,
+        cfg.adaptive.is_some(),
+    )?;
     let run = match sim::run(&cfg, &mut writer, stop, progress) {
         Ok(r) => r,
         Err(e) => {
@@ -175,6 +227,7 @@ pub fn record(
                 ("simulated_s", format!("{:.3}", run.simulated_s)),
                 ("interrupted", run.interrupted.to_string()),
                 ("guard_trips", run.guard_trips.to_string()),
+                ("adaptive", cfg.adaptive.is_some().to_string()),
             ]),
         ),
         (

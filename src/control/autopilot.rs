@@ -545,6 +545,8 @@ pub struct Autopilot {
     pub heading: HeadingLoop,
     rpm_limits: (f64, f64),
     schedule: Option<Schedule>,
+    /// The speed of the last update, m/s (the schedule's factor at a retune).
+    last_u: f64,
 }
 
 impl Autopilot {
@@ -555,7 +557,36 @@ impl Autopilot {
             heading: HeadingLoop::new(g),
             rpm_limits: (g.speed.output_min, g.speed.output_max),
             schedule: g.schedule,
+            last_u: f64::NAN,
         }
+    }
+
+    /// Swaps the PID gains of the speed, pitch, depth and heading loops for `g`'s without a
+    /// bump (each integrator preloaded so the output is unchanged at the switch; see
+    /// [`Pid::retune`]). Loops running a feedback-linearised law, the feedforward, the
+    /// schedule and the allocation are left as they are.
+    pub fn retune(&mut self, g: &GainSet) {
+        let f = match (self.schedule, self.last_u.is_finite()) {
+            (Some(s), true) => s.fin_factor(self.last_u),
+            _ => 1.0,
+        };
+        if self.speed.linearising.is_none() {
+            self.speed.pid.retune(PidGains {
+                output_min: self.speed.pid.gains.output_min,
+                output_max: self.speed.pid.gains.output_max,
+                ..g.speed
+            });
+        }
+        let d = &mut self.depth;
+        d.base_outer = g.depth;
+        d.outer.retune(scaled(&g.depth, f.sqrt()));
+        if d.linearising.is_none() {
+            d.base_inner = g.pitch;
+            d.inner.retune(scaled(&g.pitch, f));
+        }
+        let h = &mut self.heading;
+        h.base = g.heading;
+        h.pid.retune(scaled(&g.heading, f));
     }
 
     /// The command for the references; `held_rpm` replaces the speed loop's (open-loop
@@ -567,6 +598,7 @@ impl Autopilot {
         held_rpm: Option<f64>,
         dt: f64,
     ) -> AutopilotOutput {
+        self.last_u = fb.u;
         let common = self.speed.update(r.u, fb, dt);
         let n = held_rpm.unwrap_or(common);
         let theta_ref = match r.theta {

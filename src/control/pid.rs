@@ -68,6 +68,8 @@ pub struct Pid {
     integral: f64,
     last_measurement: Option<f64>,
     filtered_rate: f64,
+    /// The last update's error, rate and output before the limits (for a bumpless retune).
+    last: Option<(f64, f64, f64)>,
 }
 
 impl Pid {
@@ -77,6 +79,7 @@ impl Pid {
             integral: 0.0,
             last_measurement: None,
             filtered_rate: 0.0,
+            last: None,
         }
     }
 
@@ -84,6 +87,20 @@ impl Pid {
         self.integral = 0.0;
         self.last_measurement = None;
         self.filtered_rate = 0.0;
+        self.last = None;
+    }
+
+    /// Swaps the gains without a bump: the integrator is set so that the new gains give, for
+    /// the last update's error and rate, the output the old ones gave (bumpless transfer). With
+    /// no update yet, or K_i = 0, the integrator keeps its value.
+    pub fn retune(&mut self, gains: PidGains) {
+        if let (Some((e, rate, out)), true) = (self.last, gains.ki != 0.0) {
+            let integral = (out - gains.kp * e + gains.kd * rate) / gains.ki;
+            if integral.is_finite() {
+                self.integral = integral;
+            }
+        }
+        self.gains = gains;
     }
 
     /// Preloads the integrator so that the output equals `output` for zero error (bumpless start).
@@ -124,6 +141,7 @@ impl Pid {
             self.integral = candidate;
         }
         let u = unsat_wo_i + g.ki * self.integral;
+        self.last = Some((e, y_dot, u));
         if u.is_finite() {
             u.clamp(g.output_min, g.output_max)
         } else {

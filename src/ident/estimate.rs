@@ -1174,6 +1174,49 @@ fn actuator_models(
     models
 }
 
+/// The ARX structures of the linear loop models (METHOD.md §3.3), speed, pitch and heading, at
+/// 5 Hz: the batch fit's and the adapter's (METHOD.md §6) one definition.
+pub fn loop_structures() -> [Arx; 3] {
+    let arx1 = |name, input, output, eq| Arx {
+        name,
+        family: "linear",
+        equation: eq,
+        input,
+        output,
+        na: 1,
+        nb: 1,
+        offset: true,
+        continuous: "first_order",
+        max_rate: None,
+        decimate: LINEAR_DECIMATION,
+        delay: 0,
+        rate_limit: None,
+    };
+    let speed_arx = arx1("speed_linear", Signal::N1Cmd, Signal::U, "u[k+1] = -a1_z u[k] + b1_z n_ref[k] + c_z at 5 Hz  (K_u/(1 + s T_u), per RPM of both propellers)");
+    let pitch_arx = Arx {
+        name: "pitch_linear",
+        family: "linear",
+        equation: "theta[k+1] = -a1_z theta[k] - a2_z theta[k-1] + b1_z de[k] + b2_z de[k-1] + c_z at 5 Hz  (K/(1 + a1 s + a2 s^2))",
+        input: Signal::Elevator,
+        output: Signal::Theta,
+        na: 2,
+        nb: 2,
+        offset: true,
+        continuous: "pitch",
+        max_rate: None,
+        decimate: LINEAR_DECIMATION,
+        delay: 0,
+        rate_limit: None,
+    };
+    let heading_arx = arx1(
+        "heading_linear",
+        Signal::Rudder,
+        Signal::R,
+        "r[k+1] = -a1_z r[k] + b1_z dr[k] + c_z at 5 Hz  (psi/dr = K/(s (1 + s T)))",
+    );
+    [speed_arx, pitch_arx, heading_arx]
+}
+
 /// All models of METHOD.md §3 from a dataset and its segments.
 pub fn estimate(ds: &Dataset, segs: &Segments, log_sha256: &str, opts: &EstimateOptions) -> Models {
     use ManeuverKind::*;
@@ -1211,22 +1254,14 @@ pub fn estimate(ds: &Dataset, segs: &Segments, log_sha256: &str, opts: &Estimate
     models.extend(actuators);
 
     // Linear loop models (METHOD.md §3.3): ARX, and read off the nonlinear models.
+    let [speed_arx, pitch_arx, heading_arx] = loop_structures();
     let arx1 = |name, input, output, eq| Arx {
         name,
-        family: "linear",
         equation: eq,
         input,
         output,
-        na: 1,
-        nb: 1,
-        offset: true,
-        continuous: "first_order",
-        max_rate: None,
-        decimate: LINEAR_DECIMATION,
-        delay: 0,
-        rate_limit: None,
+        ..speed_arx.clone()
     };
-    let speed_arx = arx1("speed_linear", Signal::N1Cmd, Signal::U, "u[k+1] = -a1_z u[k] + b1_z n_ref[k] + c_z at 5 Hz  (K_u/(1 + s T_u), per RPM of both propellers)");
     let speed_score = Arx {
         input: Signal::N1,
         ..arx1("speed_linear", Signal::N1, Signal::U, "")
@@ -1247,21 +1282,6 @@ pub fn estimate(ds: &Dataset, segs: &Segments, log_sha256: &str, opts: &Estimate
             ])
         },
     );
-    let pitch_arx = Arx {
-        name: "pitch_linear",
-        family: "linear",
-        equation: "theta[k+1] = -a1_z theta[k] - a2_z theta[k-1] + b1_z de[k] + b2_z de[k-1] + c_z at 5 Hz  (K/(1 + a1 s + a2 s^2))",
-        input: Signal::Elevator,
-        output: Signal::Theta,
-        na: 2,
-        nb: 2,
-        offset: true,
-        continuous: "pitch",
-        max_rate: None,
-        decimate: LINEAR_DECIMATION,
-        delay: 0,
-        rate_limit: None,
-    };
     let mut pitch_lin = linear_model(
         ds,
         &pitch_arx,
@@ -1277,12 +1297,6 @@ pub fn estimate(ds: &Dataset, segs: &Segments, log_sha256: &str, opts: &Estimate
                 p("a2", "s^2", "-1/th3 of the pitch model", a2),
             ])
         },
-    );
-    let heading_arx = arx1(
-        "heading_linear",
-        Signal::Rudder,
-        Signal::R,
-        "r[k+1] = -a1_z r[k] + b1_z dr[k] + c_z at 5 Hz  (psi/dr = K/(s (1 + s T)))",
     );
     let mut heading_lin = linear_model(
         ds,

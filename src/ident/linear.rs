@@ -35,8 +35,10 @@ fn poles2(a1: f64, a2: f64, h: f64) -> Option<[(f64, f64); 2]> {
     }
 }
 
-/// Continuous quantities of an ARX model, as a function of θ (for error propagation).
-fn continuous_values(arx: &Arx, th: &[f64], h: f64) -> Option<Vec<f64>> {
+/// Continuous quantities of an ARX model, as a function of θ (for error propagation, and the
+/// adapter's plants): `first_order` [τ, K, τ], `pitch` [K, a1, a2]; None without a stable
+/// continuous counterpart.
+pub fn continuous_values(arx: &Arx, th: &[f64], h: f64) -> Option<Vec<f64>> {
     match (arx.continuous, arx.na, arx.nb) {
         ("first_order", 1, 1) => {
             let z = -th[0];

@@ -12,6 +12,7 @@ use mcap::write::{WriteOptions, Writer};
 use super::cdr::CdrWriter;
 use super::schemas::schema_text;
 use super::LogError;
+use crate::adaptive::Decision;
 use crate::sim::{Event, ManeuverEvent, SimError, Sink};
 use crate::vehicle::dynamics::ix;
 use crate::vehicle::sensors::{ActuatorFeedback, NavMeasurement, NoiseConfig};
@@ -41,6 +42,7 @@ pub mod topics {
     pub const TRUTH_ODOM: &str = "/lolo/sim/truth/odom";
     pub const TRUTH_ACTUATORS: &str = "/lolo/sim/truth/actuators";
     pub const MANEUVER: &str = "/lolo_id/maneuver";
+    pub const ADAPTIVE: &str = "/lolo_id/adaptive";
 }
 
 /// Every topic a simulator log holds, with its message type, in a fixed order.
@@ -61,16 +63,19 @@ pub const TOPICS: &[(&str, &str)] = &[
     (topics::TRUTH_ODOM, "nav_msgs/msg/Odometry"),
     (topics::TRUTH_ACTUATORS, "lolo_id_msgs/msg/ActuatorState"),
     (topics::MANEUVER, "lolo_id_msgs/msg/Maneuver"),
+    (topics::ADAPTIVE, "lolo_id_msgs/msg/AdaptiveDecision"),
 ];
 
 /// The topics a simulator log of this vehicle holds: [`TOPICS`], less those of a thruster it
-/// does not have (a single-propeller vehicle has no thruster 2, as on the real vehicle).
+/// does not have (a single-propeller vehicle has no thruster 2, as on the real vehicle), and
+/// less /lolo_id/adaptive (only an adaptive run has it: see [`LogWriter::create_adaptive`]).
 pub fn topics_for(params: &Params) -> Vec<(&'static str, &'static str)> {
     TOPICS
         .iter()
         .filter(|(t, _)| {
-            params.propeller.count >= 2
-                || !matches!(*t, topics::THRUSTER2_CMD | topics::THRUSTER2_FB)
+            (params.propeller.count >= 2
+                || !matches!(*t, topics::THRUSTER2_CMD | topics::THRUSTER2_FB))
+                && *t != topics::ADAPTIVE
         })
         .copied()
         .collect()
@@ -194,6 +199,17 @@ impl LogWriter {
         params: &Params,
         noise: &NoiseConfig,
     ) -> Result<LogWriter, LogError> {
+        Self::create_adaptive(path, force, params, noise, false)
+    }
+
+    /// As [`LogWriter::create`]; with `adaptive`, the log also has the /lolo_id/adaptive topic.
+    pub fn create_adaptive(
+        path: &Path,
+        force: bool,
+        params: &Params,
+        noise: &NoiseConfig,
+        adaptive: bool,
+    ) -> Result<LogWriter, LogError> {
         let io = |e: std::io::Error| LogError::Io {
             path: path.display().to_string(),
             source: e,
@@ -219,7 +235,10 @@ impl LogWriter {
             .map_err(|e| mcap_err(path, e))?;
         let mut schema_ids: BTreeMap<&str, u16> = BTreeMap::new();
         let mut channels = Vec::with_capacity(TOPICS.len());
-        let present = topics_for(params);
+        let mut present = topics_for(params);
+        if adaptive {
+            present.push((topics::ADAPTIVE, "lolo_id_msgs/msg/AdaptiveDecision"));
+        }
         for (topic, ty) in TOPICS {
             if !present.iter().any(|(t, _)| t == topic) {
                 channels.push(None);
@@ -372,6 +391,30 @@ impl LogWriter {
         self.put(Self::topic(topics::MANEUVER), t, &w.into_bytes())
     }
 
+    fn adaptive(&mut self, t: u64, d: &Decision) -> Result<(), LogError> {
+        let mut w = CdrWriter::new();
+        header(&mut w, t, "");
+        w.string(&d.loop_name);
+        w.u8(d.outcome as u8);
+        w.string(d.outcome.as_str());
+        w.string(&d.reason);
+        w.f64(d.information);
+        w.f64(d.prediction_error_ratio);
+        w.sequence_len(d.parameter_names.len());
+        for n in &d.parameter_names {
+            w.string(n);
+        }
+        w.sequence_len(d.parameters.len());
+        for v in &d.parameters {
+            w.f64(*v);
+        }
+        let g = &d.gains;
+        for v in [g.kp, g.ki, g.kd, g.setpoint_weight, d.gain_margin_db, d.phase_margin_deg] {
+            w.f64(v);
+        }
+        self.put(Self::topic(topics::ADAPTIVE), t, &w.into_bytes())
+    }
+
     /// Writes the metadata records, the summary, and moves the file into place.
     pub fn finish(
         mut self,
@@ -429,6 +472,7 @@ impl Sink for LogWriter {
             Event::AttitudeDepth(n) => self.attitude_depth(t_ns, n),
             Event::Truth(x) => self.truth(t_ns, x),
             Event::Maneuver(m) => self.maneuver(t_ns, m),
+            Event::Adaptive(d) => self.adaptive(t_ns, d),
         };
         r.map_err(|e| SimError::Sink(e.to_string()))
     }

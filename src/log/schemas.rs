@@ -51,6 +51,10 @@ const DEFINITIONS: &[(&str, &str)] = &[
         include_str!("msg/lolo_id_msgs__ActuatorState.msg"),
     ),
     (
+        "lolo_id_msgs/msg/AdaptiveDecision",
+        include_str!("msg/lolo_id_msgs__AdaptiveDecision.msg"),
+    ),
+    (
         "lolo_id_msgs/msg/Maneuver",
         include_str!("msg/lolo_id_msgs__Maneuver.msg"),
     ),

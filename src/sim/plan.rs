@@ -11,6 +11,7 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ("autotune", include_str!("plans/autotune.toml")),
     ("quick", include_str!("plans/quick.toml")),
     ("long", include_str!("plans/long.toml")),
+    ("transect", include_str!("plans/transect.toml")),
 ];
 
 /// Which input a maneuver excites (METHOD.md §2's table).
@@ -99,6 +100,64 @@ pub struct Plan {
     pub initial: Initial,
     pub guards: Guards,
     pub maneuvers: Vec<Maneuver>,
+    /// A small, bounded dither on the setpoints for the adaptive controller's estimators (off
+    /// unless `enabled`, e.g. by `record --dither`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dither: Option<Dither>,
+}
+
+/// Square waves on the depth and heading references and the held RPM (each its own period so
+/// that they do not line up), bounded by their amplitudes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Dither {
+    pub enabled: bool,
+    /// Depth reference ± this, m.
+    pub depth_m: f64,
+    /// Heading reference ± this, deg.
+    pub heading_deg: f64,
+    /// Held propeller speed ± this, RPM.
+    pub rpm: f64,
+    /// The depth wave's period, s; heading 1.3×, RPM 0.7× this.
+    pub period_s: f64,
+}
+
+impl Default for Dither {
+    fn default() -> Self {
+        Dither {
+            enabled: false,
+            depth_m: 0.5,
+            heading_deg: 3.0,
+            rpm: 40.0,
+            period_s: 30.0,
+        }
+    }
+}
+
+/// The dither's offsets at one time.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct DitherValue {
+    pub depth_m: f64,
+    pub heading_rad: f64,
+    pub rpm: f64,
+}
+
+impl Dither {
+    /// The offsets at `t_s` into the run.
+    pub fn at(&self, t_s: f64) -> DitherValue {
+        let sq = |period: f64| {
+            if period > 0.0 && (t_s / period).fract() < 0.5 {
+                1.0
+            } else {
+                -1.0
+            }
+        };
+        DitherValue {
+            depth_m: self.depth_m * sq(self.period_s),
+            heading_rad: self.heading_deg.to_radians() * sq(1.3 * self.period_s),
+            rpm: self.rpm * sq(0.7 * self.period_s),
+        }
+    }
 }
 
 fn default_rate() -> f64 {

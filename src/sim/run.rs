@@ -7,6 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use super::plan::{ManeuverKind, Plan};
 use super::signal::SignalGenerator;
 use super::SimError;
+use crate::adaptive::{Adapter, Decision, Sample};
 use crate::control::{Autopilot, Feedback, GainSet, References};
 use crate::vehicle::dynamics::ix;
 use crate::vehicle::sensors::{ActuatorFeedback, NavMeasurement, NoiseConfig, Sensors};
@@ -44,6 +45,8 @@ pub enum Event<'a> {
     AttitudeDepth(&'a NavMeasurement),
     Truth(&'a State),
     Maneuver(&'a ManeuverEvent),
+    /// A decision of the adaptive controller (the /lolo_id/adaptive topic).
+    Adaptive(&'a Decision),
 }
 
 pub trait Sink {
@@ -62,6 +65,18 @@ pub struct SimConfig {
     pub start_time_ns: u64,
     /// Rate of the /lolo/sim/truth/* topics, Hz.
     pub truth_rate_hz: f64,
+    /// The adaptive controller (`record --adaptive`): it retunes the autopilot as it flies.
+    pub adaptive: Option<Adapter>,
+    /// Mid-mission changes of the vehicle, in time order.
+    pub changes: Vec<VehicleChange>,
+}
+
+/// At `at_s` into the run the vehicle becomes `vehicle` (a payload released, fin lift lost).
+#[derive(Debug, Clone)]
+pub struct VehicleChange {
+    pub at_s: f64,
+    pub vehicle: Vehicle,
+    pub what: String,
 }
 
 /// 2026-01-01T00:00:00Z: simulated logs start here, so that a given seed gives the same file.
@@ -74,6 +89,8 @@ pub struct RunSummary {
     pub maneuvers_completed: usize,
     pub guard_trips: usize,
     pub interrupted: bool,
+    /// The gains the adaptive controller flew at the end (None: not adaptive).
+    pub final_gains: Option<GainSet>,
 }
 
 fn every(rate_hz: f64, sim_rate_hz: f64, what: &str) -> Result<u64, SimError> {
@@ -100,8 +117,11 @@ pub fn run(
     stop: &AtomicBool,
     mut progress: impl FnMut(f64),
 ) -> Result<RunSummary, SimError> {
-    let v = &cfg.vehicle;
+    let mut v = &cfg.vehicle;
+    let mut changes = cfg.changes.iter().peekable();
+    let mut adapter = cfg.adaptive.clone();
     let plan = &cfg.plan;
+    let dither = plan.dither.as_ref().filter(|d| d.enabled);
     let sim_rate = cfg.vehicle.params.integration.rate_hz;
     let h = v.h;
     let n_ctrl = every(plan.control_rate_hz, sim_rate, "the control rate")?;
@@ -170,6 +190,12 @@ pub fn run(
         let total_steps = settle_steps + (m.duration_s / h).round() as u64;
         for k in 0..total_steps {
             let t = t_ns(step);
+            let t_s = step as f64 * h;
+            if let Some(c) = changes.next_if(|c| t_s + 1e-9 >= c.at_s) {
+                v = &c.vehicle;
+                let ev = mk_event(ManeuverEventKind::Guard, format!("vehicle change: {}", c.what));
+                sink.record(t, Event::Maneuver(&ev))?;
+            }
             if k == settle_steps {
                 sink.record(
                     t,
@@ -276,14 +302,15 @@ pub fn run(
                 // Commands by maneuver kind (METHOD.md §2's table).
                 // The propellers are held open loop (the maneuvers fly RPM, not speed); the
                 // heading allocation may add its Δn around them.
+                let d = dither.map(|d| d.at(t_s)).unwrap_or_default();
                 let refs = References {
                     u: fb.u,
-                    z: depth_ref,
-                    psi: heading_ref,
+                    z: depth_ref + d.depth_m,
+                    psi: heading_ref + d.heading_rad,
                     theta: None,
                 };
                 let mut c = autopilot
-                    .update(&refs, &fb, Some(held_rpm), dt_ctrl)
+                    .update(&refs, &fb, Some(held_rpm + d.rpm), dt_ctrl)
                     .command;
                 match (m.kind, raw) {
                     (ManeuverKind::Speed, Some(rpm)) if !guarded => {
@@ -329,6 +356,23 @@ pub fn run(
                 c.elevator_rad = c.elevator_rad as f32 as f64;
                 cmd = c;
                 sink.record(t, Event::Command(&cmd))?;
+                if let Some(a) = adapter.as_mut() {
+                    let sample = Sample {
+                        u: fb.u,
+                        theta: fb.theta,
+                        r: fb.r,
+                        rpm_cmd: 0.5 * (cmd.n1_rpm + cmd.n2_rpm),
+                        elevator_cmd: cmd.elevator_rad,
+                        rudder_cmd: cmd.rudder_rad,
+                    };
+                    let (decisions, new) = a.step(t_s + dt_ctrl, &sample);
+                    for dec in &decisions {
+                        sink.record(t, Event::Adaptive(dec))?;
+                    }
+                    if let Some(g) = new {
+                        autopilot.retune(&g);
+                    }
+                }
             }
             v.step(&mut x, &fin_delay.apply(&cmd));
             step += 1;
@@ -346,6 +390,7 @@ pub fn run(
         sink.record(t_ns(step), Event::Maneuver(&ev))?;
         summary.maneuvers_completed += 1;
     }
+    summary.final_gains = adapter.map(|a| a.gains().clone());
     summary.steps = step;
     summary.simulated_s = step as f64 * h;
     Ok(summary)

@@ -217,17 +217,7 @@ fn design_speed(cx: &Ctx, base: &GainSet, omega: f64) -> Result<Candidate, Strin
     let l = &cx.plants.limits;
     gains.speed = to_gains(&par, l.min_rpm, l.max_rpm, b);
     gains.speed_feedforward_rpm_per_m_s = ff;
-    // The propeller lag counts once: inside the plant when it was fitted from the command.
-    let with_prop = !p.includes_propeller;
-    let m = margins(|s| {
-        let g = C::new(p.k, 0.0) / (s * p.t_s + 1.0);
-        let a = if with_prop {
-            prop.tf(s)
-        } else {
-            C::new(1.0, 0.0)
-        };
-        pid(s, par.kp, par.ki, 0.0, 0.0) * g * a
-    });
+    let m = speed_margins(p, prop, &gains.speed);
     let amplitude = speed_step(cx, p.u0);
     Ok(Candidate {
         design: LoopDesign {
@@ -314,11 +304,7 @@ fn design_pitch(cx: &Ctx, base: &GainSet, omega: f64) -> Result<Candidate, Strin
     let mut gains = base.clone();
     let lim = cx.plants.limits.fin_limit_rad;
     gains.pitch = to_gains(&par, -lim, lim, b);
-    let m = margins(|s| {
-        pid(s, par.kp, par.ki, par.kd, 0.0)
-            * (C::new(p.k, 0.0) / (s * s * p.a2 + s * p.a1 + 1.0))
-            * fin.tf(s)
-    });
+    let m = pitch_margins(p, fin, &gains.pitch);
     Ok(Candidate {
         design: LoopDesign {
             plant: format!(
@@ -356,15 +342,7 @@ fn design_depth(cx: &Ctx, base: &GainSet, omega: f64) -> Result<Candidate, Strin
     let mut gains = base.clone();
     let lim = s.theta_ref_limit_deg.to_radians();
     gains.depth = to_gains(&par, -lim, lim, b);
-    let pg = base.pitch;
-    // Outer loop through the inner closed loop θ/θ_ref (derivative on measurement, the inner
-    // reference path weighted by its setpoint weight).
-    let m = margins(|s| {
-        let g = C::new(p.k, 0.0) / (s * s * p.a2 + s * p.a1 + 1.0) * fin.tf(s);
-        let inner = pid(s, pg.setpoint_weight * pg.kp, pg.ki, 0.0, 0.0) * g
-            / (pid(s, pg.kp, pg.ki, pg.kd, 0.0) * g + 1.0);
-        pid(s, par.kp, par.ki, 0.0, 0.0) * inner * (C::new(p.u0, 0.0) / s)
-    });
+    let m = depth_margins(p, fin, &base.pitch, &gains.depth);
     Ok(Candidate {
         design: LoopDesign {
             plant: format!("ż ≈ −u0·θ over the pitch loop, u0 = {:.2} m/s", p.u0),
@@ -415,11 +393,7 @@ fn design_heading(cx: &Ctx, base: &GainSet, omega: f64) -> Result<Candidate, Str
     let mut gains = base.clone();
     let lim = cx.plants.limits.fin_limit_rad;
     gains.heading = to_gains(&par, -lim, lim, b);
-    let m = margins(|s| {
-        pid(s, par.kp, par.ki, par.kd, 0.0)
-            * (C::new(p.k, 0.0) / (s * (s * p.t_s + 1.0)))
-            * fin.tf(s)
-    });
+    let m = heading_margins(p, fin, &gains.heading);
     Ok(Candidate {
         design: LoopDesign {
             plant: format!(
@@ -446,6 +420,94 @@ fn design_heading(cx: &Ctx, base: &GainSet, omega: f64) -> Result<Candidate, Str
         },
         gains,
     })
+}
+
+/// The speed loop's margins with the PI `g` on K/(1 + sT) and the propeller.
+fn speed_margins(p: &plants::SpeedPlant, prop: &ActuatorModel, g: &PidGains) -> Margins {
+    // The propeller lag counts once: inside the plant when it was fitted from the command.
+    let with_prop = !p.includes_propeller;
+    margins(|s| {
+        let plant = C::new(p.k, 0.0) / (s * p.t_s + 1.0);
+        let a = if with_prop {
+            prop.tf(s)
+        } else {
+            C::new(1.0, 0.0)
+        };
+        pid(s, g.kp, g.ki, 0.0, 0.0) * plant * a
+    })
+}
+
+/// The pitch loop's margins with the PID `g` on K/(1 + a1 s + a2 s²) and the elevator.
+fn pitch_margins(p: &plants::PitchPlant, fin: &ActuatorModel, g: &PidGains) -> Margins {
+    margins(|s| {
+        pid(s, g.kp, g.ki, g.kd, 0.0)
+            * (C::new(p.k, 0.0) / (s * s * p.a2 + s * p.a1 + 1.0))
+            * fin.tf(s)
+    })
+}
+
+/// The depth loop's margins: the PI `dg` through the inner closed loop θ/θ_ref of the pitch
+/// PID `pg` (derivative on measurement, the inner reference path weighted by its setpoint
+/// weight) and ż ≈ −u0·θ.
+fn depth_margins(
+    p: &plants::PitchPlant,
+    fin: &ActuatorModel,
+    pg: &PidGains,
+    dg: &PidGains,
+) -> Margins {
+    margins(|s| {
+        let g = C::new(p.k, 0.0) / (s * s * p.a2 + s * p.a1 + 1.0) * fin.tf(s);
+        let inner = pid(s, pg.setpoint_weight * pg.kp, pg.ki, 0.0, 0.0) * g
+            / (pid(s, pg.kp, pg.ki, pg.kd, 0.0) * g + 1.0);
+        pid(s, dg.kp, dg.ki, 0.0, 0.0) * inner * (C::new(p.u0, 0.0) / s)
+    })
+}
+
+/// The heading loop's margins with the PID `g` on K/(s(1 + sT)) and the rudder.
+fn heading_margins(p: &plants::HeadingPlant, fin: &ActuatorModel, g: &PidGains) -> Margins {
+    margins(|s| {
+        pid(s, g.kp, g.ki, g.kd, 0.0)
+            * (C::new(p.k, 0.0) / (s * (s * p.t_s + 1.0)))
+            * fin.tf(s)
+    })
+}
+
+/// One loop (`speed`, `pitch`, `depth` or `heading`) designed at a given ω on `plants` over
+/// `base`, by the same pole placement as [`tune`] but without the ω search or the step checks:
+/// the adapter's redesign (METHOD.md §6). Returns the gain set with that loop's gains replaced,
+/// or why the design failed.
+pub fn design_at(
+    plants: &Plants,
+    spec: &Spec,
+    base: &GainSet,
+    name: &str,
+    omega: f64,
+) -> Result<GainSet, String> {
+    let cx = Ctx { spec, plants };
+    let c = match name {
+        "speed" => design_speed(&cx, base, omega),
+        "pitch" => design_pitch(&cx, base, omega),
+        "depth" => design_depth(&cx, base, omega),
+        "heading" => design_heading(&cx, base, omega),
+        _ => Err(format!("no loop named {name}")),
+    }?;
+    Ok(c.gains)
+}
+
+/// The margins of `gains`' loop `name` on `plants` (the depth loop over `gains`' pitch loop),
+/// or why there are none (no plant or actuator model).
+pub fn loop_margins(plants: &Plants, name: &str, gains: &GainSet) -> Result<Margins, String> {
+    match name {
+        "speed" => need(&plants.speed, &plants.propeller, name)
+            .map(|(p, a)| speed_margins(p, a, &gains.speed)),
+        "pitch" => need(&plants.pitch, &plants.elevator, name)
+            .map(|(p, a)| pitch_margins(p, a, &gains.pitch)),
+        "depth" => need(&plants.pitch, &plants.elevator, name)
+            .map(|(p, a)| depth_margins(p, a, &gains.pitch, &gains.depth)),
+        "heading" => need(&plants.heading, &plants.rudder, name)
+            .map(|(p, a)| heading_margins(p, a, &gains.heading)),
+        _ => Err(format!("no loop named {name}")),
+    }
 }
 
 /// The rules a design at ω must keep that need no simulation: margins, and (for depth) the

@@ -31,6 +31,11 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ),
     ("half-scale", include_str!("scenarios/half-scale.toml")),
     ("slow-heavy", include_str!("scenarios/slow-heavy.toml")),
+    (
+        "case5-payload-release",
+        include_str!("scenarios/case5-payload-release.toml"),
+    ),
+    ("case5-fin-loss", include_str!("scenarios/case5-fin-loss.toml")),
 ];
 
 /// The files built-in scenarios name (`parameters`, `gains`): (file name, TOML).
@@ -89,6 +94,9 @@ pub struct Scenario {
     /// How this vehicle flies the built-in plans (written for LoLo: two propellers, ±1000 RPM).
     #[serde(default)]
     pub plan: Option<PlanChange>,
+    /// Mid-mission changes (evaluation case 5), in time order.
+    #[serde(default)]
+    pub changes: Vec<Change>,
     /// Where the scenario came from, to find the files it names.
     #[serde(skip)]
     source: Source,
@@ -176,6 +184,28 @@ pub struct PlanChange {
 
 fn one() -> f64 {
     1.0
+}
+
+fn bad(origin: &str, key: &str, why: &str) -> VehicleError {
+    VehicleError::Invalid {
+        origin: origin.into(),
+        key: key.into(),
+        why: why.into(),
+    }
+}
+
+/// At `at_s` into the run: the payload released (mass and inertia back to the vehicle's
+/// without it) and/or the fins' lift scaled further.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Change {
+    pub at_s: f64,
+    #[serde(default)]
+    pub release_payload: bool,
+    #[serde(default = "one")]
+    pub elevator_lift_scale: f64,
+    #[serde(default = "one")]
+    pub rudder_lift_scale: f64,
 }
 
 /// A payload of `mass_kg` at `position_m` (body frame). With `neutral` (the default) the payload
@@ -334,6 +364,39 @@ impl Scenario {
             .as_deref()
             .map(|g| self.read_file(g, "gains"))
             .transpose()
+    }
+
+    /// The vehicle's parameters after each of its mid-mission changes (each change on top of
+    /// the ones before), with when and what; `params` are the parameters at the start.
+    pub fn changes_over(&self, _params: &Params) -> Result<Vec<(f64, Params, String)>, VehicleError> {
+        let mut out = vec![];
+        let mut now = self.clone();
+        let mut last = -f64::INFINITY;
+        for c in &self.changes {
+            if !(c.at_s.is_finite() && c.at_s >= last && c.at_s >= 0.0) {
+                return Err(bad(&self.name, "changes", &format!("times must be finite, ≥ 0 and in order (at_s = {})", c.at_s)));
+            }
+            last = c.at_s;
+            let mut what = vec![];
+            if c.release_payload && now.payload.take().is_some() {
+                what.push("payload released".to_string());
+            }
+            for (scale, lift, fin) in [
+                (c.elevator_lift_scale, &mut now.elevator_lift_scale, "elevator"),
+                (c.rudder_lift_scale, &mut now.rudder_lift_scale, "rudder"),
+            ] {
+                if scale != 1.0 {
+                    *lift *= scale;
+                    what.push(format!("{fin} lift ×{scale}"));
+                }
+            }
+            if now.parameters.is_some() {
+                return Err(bad(&self.name, "changes", "are only for scenarios over the nominal parameters"));
+            }
+            let p = now.apply(Params::nominal(), &self.name)?;
+            out.push((c.at_s, p, what.join(", ")));
+        }
+        Ok(out)
     }
 
     /// Applies the scenario to a parameter set.

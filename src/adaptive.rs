@@ -1,0 +1,596 @@
+//! Indirect adaptive control (seed 3.4.1; METHOD.md §6): the autopilot flies a gain set while
+//! recursive estimators follow the linear loop models (speed, pitch, heading: the ARX models of
+//! METHOD.md §3.3, at 5 Hz); every `period_s` each loop's gains are redesigned from the current
+//! estimate by the same pole placement at the same ω as the offline design, and applied only
+//! when every safeguard holds:
+//! 1. persistent excitation: the information test of the estimator (λ_min of the information
+//!    in the prior's units ≥ `min_information`), and no missing signal;
+//! 2. the estimate has a stable continuous counterpart, projected into ±`bound_fraction` of
+//!    the offline plant (signs fixed);
+//! 3. each gain moves by at most `max_gain_change` (relative) per update;
+//! 4. the rate-limited set keeps the spec's margins (gain and phase) on the estimated plant
+//!    (and, for pitch, the depth loop over it);
+//! 5. an applied set is on probation for one period: when the prediction error of the model it
+//!    was designed on grows beyond `revert_ratio` × its value at the update, the last good set
+//!    is restored.
+//!
+//! Every decision is a [`Decision`], published on `/lolo_id/adaptive`.
+
+use serde::{Deserialize, Serialize};
+
+use crate::control::{GainSet, PidGains};
+use crate::ident::estimate::loop_structures;
+use crate::ident::linear::continuous_values;
+use crate::ident::recursive::{Forgetting, RecursiveEstimator};
+use crate::ident::structures::Arx;
+use crate::tune::plants::Plants;
+use crate::tune::spec::Spec;
+use crate::tune::{design_at, loop_margins, TuneResult};
+
+/// The adapter's settings (documented in docs/guide/adaptive.md).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AdaptiveConfig {
+    /// Time between redesigns, s.
+    pub period_s: f64,
+    /// The estimators' forgetting factor per 5 Hz sample (memory 1/(1 − λ) samples).
+    pub lambda: f64,
+    /// Persistent-excitation threshold on λ_min of the information in the prior's units.
+    pub min_information: f64,
+    /// Plausible bounds: each continuous parameter within ±this fraction of the offline one.
+    pub bound_fraction: f64,
+    /// Largest relative change of a gain per update.
+    pub max_gain_change: f64,
+    /// Revert when the probation period's prediction-error variance exceeds this × the one at
+    /// the update.
+    pub revert_ratio: f64,
+    /// The loops adapted.
+    pub loops: Vec<String>,
+}
+
+impl Default for AdaptiveConfig {
+    fn default() -> Self {
+        AdaptiveConfig {
+            period_s: 45.0,
+            lambda: 1.0 - 1.0 / 1500.0,
+            min_information: 50.0,
+            bound_fraction: 0.5,
+            max_gain_change: 0.2,
+            revert_ratio: 4.0,
+            loops: vec!["speed".into(), "pitch".into(), "heading".into()],
+        }
+    }
+}
+
+/// What the adapter did at one redesign of one loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Outcome {
+    Applied,
+    Refused,
+    Reverted,
+}
+
+impl Outcome {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Outcome::Applied => "applied",
+            Outcome::Refused => "refused",
+            Outcome::Reverted => "reverted",
+        }
+    }
+}
+
+/// One decision, as published on `/lolo_id/adaptive`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Decision {
+    /// Time since the start of the run, s.
+    pub t_s: f64,
+    pub loop_name: String,
+    pub outcome: Outcome,
+    pub reason: String,
+    /// The persistent-excitation measure (λ_min of the information in the prior's units).
+    pub information: f64,
+    /// The probation's prediction-error variance over the one at the last update (NaN: none).
+    pub prediction_error_ratio: f64,
+    /// The continuous estimates (projected): speed and heading `K`, `T`; pitch `K`, `a1`, `a2`.
+    pub parameter_names: Vec<String>,
+    pub parameters: Vec<f64>,
+    /// The loop's gains flown after the decision.
+    pub gains: PidGains,
+    pub gain_margin_db: f64,
+    pub phase_margin_deg: f64,
+}
+
+/// Samples one control step hands the adapter (NaN: not measured).
+#[derive(Debug, Clone, Copy)]
+pub struct Sample {
+    pub u: f64,
+    pub theta: f64,
+    pub r: f64,
+    pub rpm_cmd: f64,
+    pub elevator_cmd: f64,
+    pub rudder_cmd: f64,
+}
+
+/// 5 Hz samples from the 20 Hz control rate: block means (an anti-alias filter).
+const DECIMATE: usize = 4;
+
+/// One loop's estimator, its history and its probation.
+#[derive(Debug, Clone)]
+struct LoopAdapter {
+    name: String,
+    arx: Arx,
+    est: RecursiveEstimator,
+    omega: f64,
+    /// The offline plant's continuous parameters (the bounds' centre).
+    nominal: Vec<f64>,
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    block: (f64, f64, usize),
+    missing: usize,
+    /// The period's regression rows (φ, y), for the prediction errors.
+    rows: Vec<(Vec<f64>, f64)>,
+    /// The model the flown gains were designed on (ARX θ).
+    applied_theta: Option<Vec<f64>>,
+    /// Prediction-error variance of the applied model at its update.
+    baseline: f64,
+    /// The last good gain set (restored on a revert) while a new one is on probation.
+    probation: Option<GainSet>,
+}
+
+impl LoopAdapter {
+    fn signals(&self, s: &Sample) -> (f64, f64) {
+        match self.name.as_str() {
+            "speed" => (s.rpm_cmd, s.u),
+            "pitch" => (s.elevator_cmd, s.theta),
+            _ => (s.rudder_cmd, s.r),
+        }
+    }
+
+    /// Accumulates a control-rate sample; every DECIMATE-th one makes a 5 Hz row.
+    fn observe(&mut self, s: &Sample) {
+        let (x, y) = self.signals(s);
+        if !(x.is_finite() && y.is_finite()) {
+            self.missing += 1;
+            return;
+        }
+        self.block.0 += x;
+        self.block.1 += y;
+        self.block.2 += 1;
+        if self.block.2 < DECIMATE {
+            return;
+        }
+        let n = self.block.2 as f64;
+        self.xs.push(self.block.0 / n);
+        self.ys.push(self.block.1 / n);
+        self.block = (0.0, 0.0, 0);
+        let need = self.arx.na.max(self.arx.nb) + 1;
+        if self.xs.len() > need {
+            self.xs.remove(0);
+            self.ys.remove(0);
+        }
+        if self.xs.len() < need {
+            return;
+        }
+        let k = self.xs.len() - 2;
+        let phi = self.arx.regressors(&self.xs, &self.ys, k);
+        let y = self.ys[k + 1];
+        self.est.update(&phi, y);
+        self.rows.push((phi, y));
+    }
+
+    /// The prediction-error variance of ARX θ over the period's rows (NaN: no rows).
+    fn prediction_error(&self, theta: &[f64]) -> f64 {
+        if self.rows.is_empty() {
+            return f64::NAN;
+        }
+        let ss: f64 = self
+            .rows
+            .iter()
+            .map(|(phi, y)| {
+                let p: f64 = phi.iter().zip(theta).map(|(a, b)| a * b).sum();
+                (y - p).powi(2)
+            })
+            .sum();
+        ss / self.rows.len() as f64
+    }
+}
+
+/// The adapter: one estimator per adapted loop and the gain set flown.
+#[derive(Debug, Clone)]
+pub struct Adapter {
+    cfg: AdaptiveConfig,
+    spec: Spec,
+    plants: Plants,
+    loops: Vec<LoopAdapter>,
+    /// The gains flown.
+    current: GainSet,
+    next_s: f64,
+    /// Why the adapter cannot run at all (then it flies the fixed gains and says so).
+    disabled: Option<String>,
+}
+
+/// The h of the 5 Hz rows at a 20 Hz control rate, s.
+const H: f64 = 0.2;
+
+/// The names of the continuous parameters of a loop model.
+fn names(loop_name: &str) -> Vec<String> {
+    let n: &[&str] = match loop_name {
+        "pitch" => &["K", "a1", "a2"],
+        _ => &["K", "T"],
+    };
+    n.iter().map(|s| s.to_string()).collect()
+}
+
+/// A loop's continuous parameters from the offline plants.
+fn offline(plants: &Plants, name: &str) -> Result<(Vec<f64>, f64), String> {
+    match name {
+        "speed" => plants
+            .speed
+            .as_ref()
+            .map(|p| (vec![p.k, p.t_s], p.u0))
+            .map_err(|e| e.clone()),
+        "pitch" => plants
+            .pitch
+            .as_ref()
+            .map(|p| (vec![p.k, p.a1, p.a2], 0.1))
+            .map_err(|e| e.clone()),
+        "heading" => plants
+            .heading
+            .as_ref()
+            .map(|p| (vec![p.k, p.t_s], 0.05))
+            .map_err(|e| e.clone()),
+        _ => Err(format!("no loop named {name}")),
+    }
+}
+
+/// ARX θ0 at h from continuous parameters (the offset starts at 0), with its prior σ: ±50 %
+/// on the dynamics, `scale`/20 on the offset.
+fn arx_prior(name: &str, c: &[f64], scale: f64) -> (Vec<f64>, Vec<f64>) {
+    let (theta, mut sd): (Vec<f64>, Vec<f64>) = if name == "pitch" {
+        // K/(1 + a1 s + a2 s²): z² − 2e^{σh}cos(ωh) z + e^{2σh}, B = K·(1 + a1_z + a2_z) split.
+        let (k, a1, a2) = (c[0], c[1], c[2]);
+        let (sr, disc) = (-a1 / (2.0 * a2), a1 * a1 - 4.0 * a2);
+        let (a1z, a2z) = if disc >= 0.0 {
+            let d = disc.sqrt() / (2.0 * a2);
+            let (z1, z2) = ((H * (sr + d)).exp(), (H * (sr - d)).exp());
+            (-(z1 + z2), z1 * z2)
+        } else {
+            let w = (-disc).sqrt() / (2.0 * a2);
+            let m = (H * sr).exp();
+            (-2.0 * m * (w * H).cos(), m * m)
+        };
+        let b = k * (1.0 + a1z + a2z) / 2.0;
+        let th = vec![a1z, a2z, b, b];
+        let sd = th.iter().map(|v| 0.5 * v.abs() + 1e-6).collect();
+        (th, sd)
+    } else {
+        let z = (-H / c[1]).exp();
+        let th = vec![-z, c[0] * (1.0 - z)];
+        let sd = vec![0.5 * (1.0 - z) + 1e-6, 0.5 * th[1].abs() + 1e-12];
+        (th, sd)
+    };
+    let mut theta = theta;
+    theta.push(0.0);
+    sd.push(scale / 20.0);
+    (theta, sd.iter().map(|s| s * s).collect())
+}
+
+/// Projects the continuous parameters into ±`frac` of the offline ones (signs fixed); says
+/// which were moved.
+fn project(est: &[f64], nominal: &[f64], frac: f64, names: &[String]) -> (Vec<f64>, Vec<String>) {
+    let mut moved = vec![];
+    let out = est
+        .iter()
+        .zip(nominal)
+        .zip(names)
+        .map(|((e, n), name)| {
+            let (lo, hi) = (n * (1.0 - frac), n * (1.0 + frac));
+            let (lo, hi) = (lo.min(hi), lo.max(hi));
+            let v = e.clamp(lo, hi);
+            if v != *e {
+                moved.push(format!("{name} {e:.4} → {v:.4}"));
+            }
+            v
+        })
+        .collect();
+    (out, moved)
+}
+
+/// The plants with one loop's plant replaced by the continuous parameters `c`.
+fn with_plant(plants: &Plants, name: &str, c: &[f64]) -> Plants {
+    let mut p = plants.clone();
+    match name {
+        "speed" => {
+            if let Ok(s) = p.speed.as_mut() {
+                s.k = c[0];
+                s.t_s = c[1];
+                s.includes_propeller = true;
+            }
+        }
+        "pitch" => {
+            if let Ok(s) = p.pitch.as_mut() {
+                (s.k, s.a1, s.a2) = (c[0], c[1], c[2]);
+            }
+        }
+        _ => {
+            if let Ok(s) = p.heading.as_mut() {
+                s.k = c[0];
+                s.t_s = c[1];
+            }
+        }
+    }
+    p
+}
+
+fn loop_gains<'a>(g: &'a GainSet, name: &str) -> &'a PidGains {
+    match name {
+        "speed" => &g.speed,
+        "pitch" => &g.pitch,
+        "depth" => &g.depth,
+        _ => &g.heading,
+    }
+}
+
+fn loop_gains_mut<'a>(g: &'a mut GainSet, name: &str) -> &'a mut PidGains {
+    match name {
+        "speed" => &mut g.speed,
+        "pitch" => &mut g.pitch,
+        "depth" => &mut g.depth,
+        _ => &mut g.heading,
+    }
+}
+
+/// Moves each of K_p, K_i, K_d from `cur` towards `target` by at most `frac` of its current
+/// value (a gain at 0 stays at 0; no sign change). Returns the limited gains and whether a
+/// limit acted.
+fn rate_limited(cur: &PidGains, target: &PidGains, frac: f64) -> (PidGains, bool) {
+    let lim = |c: f64, t: f64| {
+        let d = frac * c.abs();
+        t.clamp(c - d, c + d)
+    };
+    let g = PidGains {
+        kp: lim(cur.kp, target.kp),
+        ki: lim(cur.ki, target.ki),
+        kd: lim(cur.kd, target.kd),
+        setpoint_weight: target.setpoint_weight,
+        ..*cur
+    };
+    let acted = g.kp != target.kp || g.ki != target.ki || g.kd != target.kd;
+    (g, acted)
+}
+
+impl Adapter {
+    /// An adapter over the offline design `tuned` (its plants, actuators, limits and each
+    /// loop's ω) flying `fixed` first. A loop without an offline plant or design is not
+    /// adapted (its decisions say why).
+    pub fn new(cfg: AdaptiveConfig, tuned: &TuneResult, fixed: &GainSet) -> Adapter {
+        let [speed, pitch, heading] = loop_structures();
+        let mut loops = vec![];
+        let mut why = vec![];
+        for name in &cfg.loops {
+            let arx = match name.as_str() {
+                "speed" => speed.clone(),
+                "pitch" => pitch.clone(),
+                "heading" => heading.clone(),
+                _ => {
+                    why.push(format!("no loop named {name}"));
+                    continue;
+                }
+            };
+            let omega = tuned
+                .get(name)
+                .filter(|l| l.refused.is_none())
+                .map(|l| l.omega);
+            let built = offline(&tuned.plants, name).and_then(|(c, scale)| {
+                let omega = omega.ok_or_else(|| format!("{name}: no offline design"))?;
+                let (th0, p0) = arx_prior(name, &c, scale);
+                let est = RecursiveEstimator::new(&th0, &p0, cfg.lambda, Forgetting::Regularised)
+                    .map_err(|e| format!("{name}: {e}"))?;
+                Ok((c, omega, est))
+            });
+            match built {
+                Ok((nominal, omega, est)) => loops.push(LoopAdapter {
+                    name: name.clone(),
+                    arx,
+                    est,
+                    omega,
+                    nominal,
+                    xs: vec![],
+                    ys: vec![],
+                    block: (0.0, 0.0, 0),
+                    missing: 0,
+                    rows: vec![],
+                    applied_theta: None,
+                    baseline: f64::NAN,
+                    probation: None,
+                }),
+                Err(e) => why.push(e),
+            }
+        }
+        let disabled = (loops.is_empty()).then(|| {
+            format!(
+                "no loop can be adapted ({}): the fixed gains are flown",
+                why.join("; ")
+            )
+        });
+        Adapter {
+            next_s: cfg.period_s,
+            cfg,
+            spec: tuned.spec.clone(),
+            plants: tuned.plants.clone(),
+            loops,
+            current: fixed.clone(),
+            disabled,
+        }
+    }
+
+    /// The gains flown.
+    pub fn gains(&self) -> &GainSet {
+        &self.current
+    }
+
+    /// Why the adapter does not run, if it does not.
+    pub fn disabled(&self) -> Option<&str> {
+        self.disabled.as_deref()
+    }
+
+    /// One control step's sample at `t_s`; at each period's end, the decisions, and the new
+    /// gain set when one was applied or restored.
+    pub fn step(&mut self, t_s: f64, s: &Sample) -> (Vec<Decision>, Option<GainSet>) {
+        for l in self.loops.iter_mut() {
+            l.observe(s);
+        }
+        if t_s + 1e-9 < self.next_s {
+            return (vec![], None);
+        }
+        self.next_s += self.cfg.period_s;
+        let mut decisions = vec![];
+        let mut changed = false;
+        for i in 0..self.loops.len() {
+            let d = self.decide(i, t_s);
+            changed |= d.outcome != Outcome::Refused;
+            decisions.push(d);
+            let l = &mut self.loops[i];
+            l.rows.clear();
+            l.missing = 0;
+        }
+        (decisions, changed.then(|| self.current.clone()))
+    }
+
+    /// One loop's decision: probation, then the safeguards in order.
+    fn decide(&mut self, i: usize, t_s: f64) -> Decision {
+        let name = self.loops[i].name.clone();
+        let info = self.loops[i].est.information_min_eigenvalue();
+        let mut d = Decision {
+            t_s,
+            loop_name: name.clone(),
+            outcome: Outcome::Refused,
+            reason: String::new(),
+            information: info,
+            prediction_error_ratio: f64::NAN,
+            parameter_names: names(&name),
+            parameters: vec![],
+            gains: *loop_gains(&self.current, &name),
+            gain_margin_db: f64::NAN,
+            phase_margin_deg: f64::NAN,
+        };
+        // Probation: the last update's model against this period's data.
+        if let (Some(good), Some(th)) = (
+            self.loops[i].probation.take(),
+            self.loops[i].applied_theta.clone(),
+        ) {
+            let l = &self.loops[i];
+            let ratio = l.prediction_error(&th) / l.baseline;
+            d.prediction_error_ratio = ratio;
+            if ratio > self.cfg.revert_ratio {
+                self.restore(&name, &good);
+                d.outcome = Outcome::Reverted;
+                d.gains = *loop_gains(&self.current, &name);
+                d.reason = format!(
+                    "prediction error {ratio:.1}× the one at the update (> {:.1}×): the last good gains restored",
+                    self.cfg.revert_ratio
+                );
+                self.loops[i].applied_theta = None;
+                return d;
+            }
+        }
+        match self.candidate(i, &mut d) {
+            Ok(set) => {
+                let good = self.current.clone();
+                self.current = set;
+                let l = &mut self.loops[i];
+                let th = l.est.theta().to_vec();
+                l.baseline = l
+                    .prediction_error(&th)
+                    .max(l.est.residual_variance())
+                    .max(1e-300);
+                l.applied_theta = Some(th);
+                l.probation = Some(good);
+                d.outcome = Outcome::Applied;
+                d.gains = *loop_gains(&self.current, &name);
+            }
+            Err(why) => d.reason = why,
+        }
+        d
+    }
+
+    /// Puts back the loop's gains (and for pitch the depth loop's) from `good`.
+    fn restore(&mut self, name: &str, good: &GainSet) {
+        *loop_gains_mut(&mut self.current, name) = *loop_gains(good, name);
+        if name == "pitch" {
+            self.current.depth = good.depth;
+        }
+    }
+
+    /// The safeguards 1–4: the new gain set, or why there is none.
+    fn candidate(&self, i: usize, d: &mut Decision) -> Result<GainSet, String> {
+        let l = &self.loops[i];
+        let name = l.name.as_str();
+        if let Some(why) = &self.disabled {
+            return Err(why.clone());
+        }
+        if loop_gains(&self.current, name).law != crate::control::laws::Law::Pid {
+            return Err(format!(
+                "{name} runs the feedback-linearised law: not adapted"
+            ));
+        }
+        if l.missing > 0 && l.rows.is_empty() {
+            return Err(format!(
+                "no excitation: the {name} loop's signals are missing ({} samples not measured)",
+                l.missing
+            ));
+        }
+        if !(d.information >= self.cfg.min_information) {
+            return Err(format!(
+                "no excitation: information {:.3} < {:.1} (persistent-excitation test)",
+                d.information, self.cfg.min_information
+            ));
+        }
+        let raw = continuous_values(&l.arx, l.est.theta(), H).ok_or_else(|| {
+            format!("the {name} estimate has no stable continuous counterpart")
+        })?;
+        let raw = if name == "pitch" { raw } else { vec![raw[1], raw[0]] };
+        let (c, moved) = project(&raw, &l.nominal, self.cfg.bound_fraction, &d.parameter_names);
+        d.parameters = c.clone();
+        let plants = with_plant(&self.plants, name, &c);
+        let designed = design_at(&plants, &self.spec, &self.current, name, l.omega)
+            .map_err(|e| format!("the redesign failed: {e}"))?;
+        let cur = loop_gains(&self.current, name);
+        let (g, limited) = rate_limited(cur, loop_gains(&designed, name), self.cfg.max_gain_change);
+        let mut set = self.current.clone();
+        *loop_gains_mut(&mut set, name) = g;
+        let mut checked = vec![name];
+        if name == "pitch" {
+            checked.push("depth");
+        }
+        let a = &self.spec.auto;
+        for lp in checked {
+            let m = loop_margins(&plants, lp, &set)?;
+            if lp == name {
+                d.gain_margin_db = m.gain_margin_db;
+                d.phase_margin_deg = m.phase_margin_deg;
+            }
+            if !(m.gain_margin_db >= a.min_gain_margin_db && m.phase_margin_deg >= a.min_phase_margin_deg) {
+                return Err(format!(
+                    "margins: the {lp} loop would have GM {:.1} dB, PM {:.0}° (< {:.1} dB, {:.0}°)",
+                    m.gain_margin_db, m.phase_margin_deg, a.min_gain_margin_db, a.min_phase_margin_deg
+                ));
+            }
+        }
+        let mut notes = vec![];
+        if !moved.is_empty() {
+            notes.push(format!("projected into ±{:.0} %: {}", 100.0 * self.cfg.bound_fraction, moved.join(", ")));
+        }
+        if limited {
+            notes.push(format!("rate-limited to {:.0} %", 100.0 * self.cfg.max_gain_change));
+        }
+        d.reason = if notes.is_empty() {
+            "redesigned at ω of the offline design".into()
+        } else {
+            notes.join("; ")
+        };
+        Ok(set)
+    }
+}
