@@ -3,8 +3,9 @@
 //! METHOD.md §3.3, at 5 Hz); every `period_s` each loop's gains are redesigned from the current
 //! estimate by the same pole placement at the same ω as the offline design, and applied only
 //! when every safeguard holds:
-//! 1. persistent excitation: the information test of the estimator (λ_min of the information
-//!    in the prior's units ≥ `min_information`), and no missing signal;
+//! 1. persistent excitation: a covariance test, min over the dynamic parameters of
+//!    P0_jj/P_jj − 1 ≥ `min_information` (the data outweigh the prior that many times in every
+//!    one), and no missing signal;
 //! 2. the estimate has a stable continuous counterpart, projected into ±`bound_fraction` of
 //!    the offline plant (signs fixed);
 //! 3. each gain moves by at most `max_gain_change` (relative) per update;
@@ -35,7 +36,7 @@ pub struct AdaptiveConfig {
     pub period_s: f64,
     /// The estimators' forgetting factor per 5 Hz sample (memory 1/(1 − λ) samples).
     pub lambda: f64,
-    /// Persistent-excitation threshold on λ_min of the information in the prior's units.
+    /// Persistent-excitation threshold on min_j P0_jj/P_jj − 1 (see [`Decision::information`]).
     pub min_information: f64,
     /// Plausible bounds: each continuous parameter within ±this fraction of the offline one.
     pub bound_fraction: f64,
@@ -89,7 +90,7 @@ pub struct Decision {
     pub loop_name: String,
     pub outcome: Outcome,
     pub reason: String,
-    /// The persistent-excitation measure (λ_min of the information in the prior's units).
+    /// The persistent-excitation measure: min over the dynamic parameters of P0_jj/P_jj − 1.
     pub information: f64,
     /// The probation's prediction-error variance over the one at the last update (NaN: none).
     pub prediction_error_ratio: f64,
@@ -122,6 +123,8 @@ struct LoopAdapter {
     name: String,
     arx: Arx,
     est: RecursiveEstimator,
+    /// The prior covariance's diagonal.
+    p0: Vec<f64>,
     omega: f64,
     /// The offline plant's continuous parameters (the bounds' centre).
     nominal: Vec<f64>,
@@ -140,6 +143,18 @@ struct LoopAdapter {
 }
 
 impl LoopAdapter {
+    /// The persistent-excitation measure, a covariance test: min over the dynamic parameters
+    /// (not the offset) of P0_jj/P_jj − 1, how many times the data outweigh the prior in each.
+    /// With regularised forgetting P ≤ P0, so it is ≥ 0 and falls back to 0 when the
+    /// excitation stops.
+    fn information(&self) -> f64 {
+        let n = self.est.len();
+        let p = self.est.p();
+        (0..n - usize::from(self.arx.offset))
+            .map(|j| self.p0[j] / p[j * n + j] - 1.0)
+            .fold(f64::INFINITY, f64::min)
+    }
+
     fn signals(&self, s: &Sample) -> (f64, f64) {
         match self.name.as_str() {
             "speed" => (s.rpm_cmd, s.u),
@@ -388,13 +403,14 @@ impl Adapter {
                 let (th0, p0) = arx_prior(name, &c, scale);
                 let est = RecursiveEstimator::new(&th0, &p0, cfg.lambda, Forgetting::Regularised)
                     .map_err(|e| format!("{name}: {e}"))?;
-                Ok((c, omega, est))
+                Ok((c, omega, est, p0))
             });
             match built {
-                Ok((nominal, omega, est)) => loops.push(LoopAdapter {
+                Ok((nominal, omega, est, p0)) => loops.push(LoopAdapter {
                     name: name.clone(),
                     arx,
                     est,
+                    p0,
                     omega,
                     nominal,
                     xs: vec![],
@@ -462,7 +478,7 @@ impl Adapter {
     /// One loop's decision: probation, then the safeguards in order.
     fn decide(&mut self, i: usize, t_s: f64) -> Decision {
         let name = self.loops[i].name.clone();
-        let info = self.loops[i].est.information_min_eigenvalue();
+        let info = self.loops[i].information();
         let mut d = Decision {
             t_s,
             loop_name: name.clone(),
@@ -548,11 +564,19 @@ impl Adapter {
                 d.information, self.cfg.min_information
             ));
         }
-        let raw = continuous_values(&l.arx, l.est.theta(), H).ok_or_else(|| {
-            format!("the {name} estimate has no stable continuous counterpart")
-        })?;
-        let raw = if name == "pitch" { raw } else { vec![raw[1], raw[0]] };
-        let (c, moved) = project(&raw, &l.nominal, self.cfg.bound_fraction, &d.parameter_names);
+        let raw = continuous_values(&l.arx, l.est.theta(), H)
+            .ok_or_else(|| format!("the {name} estimate has no stable continuous counterpart"))?;
+        let raw = if name == "pitch" {
+            raw
+        } else {
+            vec![raw[1], raw[0]]
+        };
+        let (c, moved) = project(
+            &raw,
+            &l.nominal,
+            self.cfg.bound_fraction,
+            &d.parameter_names,
+        );
         d.parameters = c.clone();
         let plants = with_plant(&self.plants, name, &c);
         let designed = design_at(&plants, &self.spec, &self.current, name, l.omega)
@@ -572,19 +596,31 @@ impl Adapter {
                 d.gain_margin_db = m.gain_margin_db;
                 d.phase_margin_deg = m.phase_margin_deg;
             }
-            if !(m.gain_margin_db >= a.min_gain_margin_db && m.phase_margin_deg >= a.min_phase_margin_deg) {
+            if !(m.gain_margin_db >= a.min_gain_margin_db
+                && m.phase_margin_deg >= a.min_phase_margin_deg)
+            {
                 return Err(format!(
                     "margins: the {lp} loop would have GM {:.1} dB, PM {:.0}° (< {:.1} dB, {:.0}°)",
-                    m.gain_margin_db, m.phase_margin_deg, a.min_gain_margin_db, a.min_phase_margin_deg
+                    m.gain_margin_db,
+                    m.phase_margin_deg,
+                    a.min_gain_margin_db,
+                    a.min_phase_margin_deg
                 ));
             }
         }
         let mut notes = vec![];
         if !moved.is_empty() {
-            notes.push(format!("projected into ±{:.0} %: {}", 100.0 * self.cfg.bound_fraction, moved.join(", ")));
+            notes.push(format!(
+                "projected into ±{:.0} %: {}",
+                100.0 * self.cfg.bound_fraction,
+                moved.join(", ")
+            ));
         }
         if limited {
-            notes.push(format!("rate-limited to {:.0} %", 100.0 * self.cfg.max_gain_change));
+            notes.push(format!(
+                "rate-limited to {:.0} %",
+                100.0 * self.cfg.max_gain_change
+            ));
         }
         d.reason = if notes.is_empty() {
             "redesigned at ω of the offline design".into()
@@ -592,5 +628,80 @@ impl Adapter {
             notes.join("; ")
         };
         Ok(set)
+    }
+}
+
+/// One line per loop: how many updates were applied, refused (with the most common reason) and
+/// reverted.
+pub fn summary(decisions: &[Decision]) -> Vec<String> {
+    let mut loops: Vec<&str> = decisions.iter().map(|d| d.loop_name.as_str()).collect();
+    loops.dedup();
+    loops.sort();
+    loops.dedup();
+    loops
+        .iter()
+        .map(|name| {
+            let of: Vec<&Decision> = decisions.iter().filter(|d| d.loop_name == *name).collect();
+            let count = |o: Outcome| of.iter().filter(|d| d.outcome == o).count();
+            let mut reasons: Vec<(usize, &str)> = vec![];
+            for d in of.iter().filter(|d| d.outcome == Outcome::Refused) {
+                let key = d.reason.split(':').next().unwrap_or("");
+                match reasons.iter_mut().find(|r| r.1 == key) {
+                    Some(r) => r.0 += 1,
+                    None => reasons.push((1, key)),
+                }
+            }
+            reasons.sort_by(|a, b| b.0.cmp(&a.0));
+            let why = reasons
+                .iter()
+                .map(|(n, r)| format!("{n}× {r}"))
+                .collect::<Vec<_>>()
+                .join(", ");
+            let last = of.last().map(|d| d.gains);
+            let info = of.iter().map(|d| d.information).fold(f64::NAN, f64::max);
+            format!(
+                "{name}: {} applied, {} refused{}, {} reverted; information up to {info:.3}; gains now {}",
+                count(Outcome::Applied),
+                count(Outcome::Refused),
+                if why.is_empty() { String::new() } else { format!(" ({why})") },
+                count(Outcome::Reverted),
+                last.map(|g| format!("kp {:.4}, ki {:.4}, kd {:.4}", g.kp, g.ki, g.kd))
+                    .unwrap_or_default()
+            )
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rate_limit_bounds_each_gain_and_keeps_zero_and_sign() {
+        let cur = PidGains {
+            kp: -2.0,
+            ki: -0.4,
+            kd: 0.0,
+            ..GainSet::nominal().pitch
+        };
+        let target = PidGains {
+            kp: -4.0,
+            ki: 0.1,
+            kd: -1.0,
+            ..cur
+        };
+        let (g, acted) = rate_limited(&cur, &target, 0.2);
+        assert!(acted);
+        assert!((g.kp + 2.4).abs() < 1e-12);
+        assert!((g.ki + 0.32).abs() < 1e-12);
+        assert_eq!(g.kd, 0.0);
+    }
+
+    #[test]
+    fn projection_keeps_the_bounds() {
+        let n = names("heading");
+        let (c, moved) = project(&[3.0, -1.0], &[1.0, 2.0], 0.5, &n);
+        assert_eq!(c, vec![1.5, 1.0]);
+        assert_eq!(moved.len(), 2);
     }
 }

@@ -633,19 +633,21 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                         })
                 })
                 .collect();
-            extra.extend(ev.laws.rows.iter().map(|r| report_rec::ExtraStep {
-                group: format!(
-                    "laws/{}/{}/{:.2}",
-                    r.study.replace([' ', '°'], "_"),
-                    r.lp,
-                    r.speed_m_s
-                ),
-                label: r
-                    .variant
-                    .replace(" + ", " and ")
-                    .replace(['(', ')'], "")
-                    .replace(' ', "_"),
-                response: &r.response,
+            extra.extend(ev.laws.rows.iter().map(|r| {
+                report_rec::ExtraStep {
+                    group: format!(
+                        "laws/{}/{}/{:.2}",
+                        r.study.replace([' ', '°'], "_"),
+                        r.lp,
+                        r.speed_m_s
+                    ),
+                    label: r
+                        .variant
+                        .replace(" + ", " and ")
+                        .replace(['(', ')'], "")
+                        .replace(' ', "_"),
+                    response: &r.response,
+                }
             }));
             let data = report_rec::ReportData {
                 title: format!("lolo-id evaluate --cases {cases}"),
@@ -882,6 +884,12 @@ fn cmd_record(opts: &RecordOptions) -> anyhow::Result<ExitCode> {
         println!("{topic:<32} {n:>9}");
     }
     println!("{:<32} {:>9}", "total", total_msgs);
+    if !summary.run.decisions.is_empty() {
+        println!("adaptive controller (/lolo_id/adaptive):");
+        for line in lolo_id::adaptive::summary(&summary.run.decisions) {
+            println!("  {line}");
+        }
+    }
     if summary.run.interrupted {
         eprintln!(
             "interrupted: the log holds the first {:.1} s of {:.1} s and says so in its metadata",

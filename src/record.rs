@@ -8,13 +8,13 @@ use std::time::Instant;
 
 use anyhow::Context;
 
-use crate::adaptive::{AdaptiveConfig, Adapter};
+use crate::adaptive::{Adapter, AdaptiveConfig};
 use crate::control::GainSet;
 use crate::ident::Models;
-use crate::sim::run::VehicleChange;
-use crate::tune::spec::Spec;
 use crate::log::lolo::{LogWriter, WriteSummary, FRAME_CONVENTION};
+use crate::sim::run::VehicleChange;
 use crate::sim::{self, ManeuverKind, Plan, RunSummary, SimConfig};
+use crate::tune::spec::Spec;
 use crate::vehicle::sensors::NoiseConfig;
 use crate::vehicle::{Params, Scenario, Vehicle};
 

@@ -235,4 +235,27 @@ mod tests {
         let u = pid.update(1.0, 0.0, 0.1);
         assert!((u - 2.0).abs() < 1e-12, "u = {u}");
     }
+
+    #[test]
+    fn retune_keeps_the_output_at_the_switch() {
+        let mut p = Pid::new(gains());
+        let mut out = 0.0;
+        for k in 0..50 {
+            out = p.update_with_rate(0.3 - 0.002 * k as f64, 0.01, 0.05);
+        }
+        let (e, r) = (0.3 - 0.002 * 49.0, 0.01);
+        let mut q = p;
+        q.retune(PidGains {
+            kp: 1.5,
+            ki: 0.7,
+            kd: 0.2,
+            ..gains()
+        });
+        // The next update at the same error and rate gives the same output (the integrator
+        // moves by e·dt only).
+        let before = p.update_with_rate(e, r, 0.05);
+        let after = q.update_with_rate(e, r, 0.05);
+        assert!((before - out).abs() < 0.05, "{before} {out}");
+        assert!((after - before).abs() < 0.01, "{after} vs {before}");
+    }
 }

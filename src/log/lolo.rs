@@ -409,7 +409,14 @@ impl LogWriter {
             w.f64(*v);
         }
         let g = &d.gains;
-        for v in [g.kp, g.ki, g.kd, g.setpoint_weight, d.gain_margin_db, d.phase_margin_deg] {
+        for v in [
+            g.kp,
+            g.ki,
+            g.kd,
+            g.setpoint_weight,
+            d.gain_margin_db,
+            d.phase_margin_deg,
+        ] {
             w.f64(v);
         }
         self.put(Self::topic(topics::ADAPTIVE), t, &w.into_bytes())

@@ -91,6 +91,8 @@ pub struct RunSummary {
     pub interrupted: bool,
     /// The gains the adaptive controller flew at the end (None: not adaptive).
     pub final_gains: Option<GainSet>,
+    /// Every decision the adaptive controller made.
+    pub decisions: Vec<Decision>,
 }
 
 fn every(rate_hz: f64, sim_rate_hz: f64, what: &str) -> Result<u64, SimError> {
@@ -193,7 +195,10 @@ pub fn run(
             let t_s = step as f64 * h;
             if let Some(c) = changes.next_if(|c| t_s + 1e-9 >= c.at_s) {
                 v = &c.vehicle;
-                let ev = mk_event(ManeuverEventKind::Guard, format!("vehicle change: {}", c.what));
+                let ev = mk_event(
+                    ManeuverEventKind::Guard,
+                    format!("vehicle change: {}", c.what),
+                );
                 sink.record(t, Event::Maneuver(&ev))?;
             }
             if k == settle_steps {
@@ -369,6 +374,7 @@ pub fn run(
                     for dec in &decisions {
                         sink.record(t, Event::Adaptive(dec))?;
                     }
+                    summary.decisions.extend(decisions);
                     if let Some(g) = new {
                         autopilot.retune(&g);
                     }

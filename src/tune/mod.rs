@@ -466,9 +466,7 @@ fn depth_margins(
 /// The heading loop's margins with the PID `g` on K/(s(1 + sT)) and the rudder.
 fn heading_margins(p: &plants::HeadingPlant, fin: &ActuatorModel, g: &PidGains) -> Margins {
     margins(|s| {
-        pid(s, g.kp, g.ki, g.kd, 0.0)
-            * (C::new(p.k, 0.0) / (s * (s * p.t_s + 1.0)))
-            * fin.tf(s)
+        pid(s, g.kp, g.ki, g.kd, 0.0) * (C::new(p.k, 0.0) / (s * (s * p.t_s + 1.0))) * fin.tf(s)
     })
 }
 

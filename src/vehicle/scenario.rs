@@ -35,7 +35,10 @@ pub const BUILTIN: &[(&str, &str)] = &[
         "case5-payload-release",
         include_str!("scenarios/case5-payload-release.toml"),
     ),
-    ("case5-fin-loss", include_str!("scenarios/case5-fin-loss.toml")),
+    (
+        "case5-fin-loss",
+        include_str!("scenarios/case5-fin-loss.toml"),
+    ),
 ];
 
 /// The files built-in scenarios name (`parameters`, `gains`): (file name, TOML).
@@ -368,13 +371,20 @@ impl Scenario {
 
     /// The vehicle's parameters after each of its mid-mission changes (each change on top of
     /// the ones before), with when and what; `params` are the parameters at the start.
-    pub fn changes_over(&self, _params: &Params) -> Result<Vec<(f64, Params, String)>, VehicleError> {
+    pub fn changes_over(
+        &self,
+        _params: &Params,
+    ) -> Result<Vec<(f64, Params, String)>, VehicleError> {
         let mut out = vec![];
         let mut now = self.clone();
         let mut last = -f64::INFINITY;
         for c in &self.changes {
             if !(c.at_s.is_finite() && c.at_s >= last && c.at_s >= 0.0) {
-                return Err(bad(&self.name, "changes", &format!("times must be finite, ≥ 0 and in order (at_s = {})", c.at_s)));
+                return Err(bad(
+                    &self.name,
+                    "changes",
+                    &format!("times must be finite, ≥ 0 and in order (at_s = {})", c.at_s),
+                ));
             }
             last = c.at_s;
             let mut what = vec![];
@@ -382,7 +392,11 @@ impl Scenario {
                 what.push("payload released".to_string());
             }
             for (scale, lift, fin) in [
-                (c.elevator_lift_scale, &mut now.elevator_lift_scale, "elevator"),
+                (
+                    c.elevator_lift_scale,
+                    &mut now.elevator_lift_scale,
+                    "elevator",
+                ),
                 (c.rudder_lift_scale, &mut now.rudder_lift_scale, "rudder"),
             ] {
                 if scale != 1.0 {
@@ -391,7 +405,11 @@ impl Scenario {
                 }
             }
             if now.parameters.is_some() {
-                return Err(bad(&self.name, "changes", "are only for scenarios over the nominal parameters"));
+                return Err(bad(
+                    &self.name,
+                    "changes",
+                    "are only for scenarios over the nominal parameters",
+                ));
             }
             let p = now.apply(Params::nominal(), &self.name)?;
             out.push((c.at_s, p, what.join(", ")));

@@ -4,6 +4,7 @@
 
 mod common;
 
+mod adaptive;
 mod calibration;
 mod fuzz;
 mod identify;

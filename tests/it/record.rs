@@ -47,7 +47,7 @@ impl Sink for Tee {
                     .maneuvers
                     .push((t, m.event as u8, m.kind.as_str().into(), m.index))
             }
-            Event::Feedback(_) => {}
+            Event::Feedback(_) | Event::Adaptive(_) => {}
         }
         self.writer.record(t, e)
     }

@@ -8,7 +8,7 @@ string loop_name
 uint8 outcome
 string outcome_name
 string reason
-# Persistent-excitation measure: smallest eigenvalue of the information in the prior's units.
+# Persistent-excitation measure: min over the dynamic parameters of P0_jj/P_jj - 1.
 float64 information
 # Prediction-error variance of the last update's model over its value at the update (NaN: none).
 float64 prediction_error_ratio

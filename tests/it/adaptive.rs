@@ -1,0 +1,176 @@
+//! The adaptive controller (METHOD.md §6, docs/guide/adaptive.md): `record --adaptive` over the
+//! offline models of the nominal vehicle.
+
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::sync::OnceLock;
+
+use lolo_id::adaptive::Outcome;
+use lolo_id::control::PidGains;
+use lolo_id::log::cdr::decode;
+use lolo_id::log::msgdef::Schema;
+use lolo_id::record::{record, RecordOptions, RecordSummary};
+
+use crate::common::{run, tmp};
+
+/// The nominal vehicle's autotune log and its models file (recorded and estimated once).
+fn nominal_models() -> PathBuf {
+    static MODELS: OnceLock<PathBuf> = OnceLock::new();
+    MODELS
+        .get_or_init(|| {
+            let dir = tmp("adaptive-nominal");
+            let log = dir.join("nominal.mcap");
+            let models = dir.join("nominal.models.json");
+            let (ok, _, err) = run(&["record", "-o", log.to_str().unwrap(), "--force"]);
+            assert!(ok, "{err}");
+            let (ok, _, err) = run(&[
+                "estimate",
+                log.to_str().unwrap(),
+                "-o",
+                models.to_str().unwrap(),
+            ]);
+            assert!(ok, "{err}");
+            models
+        })
+        .clone()
+}
+
+/// The one-hour transect without dither, flown adaptively (recorded once).
+fn transect() -> &'static (PathBuf, RecordSummary) {
+    static RUN: OnceLock<(PathBuf, RecordSummary)> = OnceLock::new();
+    RUN.get_or_init(|| {
+        let out = tmp("adaptive-transect").join("transect.mcap");
+        let opts = RecordOptions {
+            output: out.clone(),
+            plan: "transect".into(),
+            force: true,
+            adaptive: Some(nominal_models()),
+            ..RecordOptions::default()
+        };
+        let s = record(&opts, &AtomicBool::new(false), |_| {}).unwrap();
+        (out, s)
+    })
+}
+
+fn relative_change(a: &PidGains, b: &PidGains) -> f64 {
+    [(a.kp, b.kp), (a.ki, b.ki), (a.kd, b.kd)]
+        .iter()
+        .map(|(x, y)| {
+            if *x == 0.0 && *y == 0.0 {
+                0.0
+            } else {
+                (x - y).abs() / x.abs().max(y.abs())
+            }
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn transect_without_dither_holds_the_gains_within_5_percent_over_an_hour() {
+    let (_, s) = transect();
+    assert!(s.run.simulated_s >= 3599.0, "{}", s.run.simulated_s);
+    let start = lolo_id::control::GainSet::nominal();
+    let end = s.run.final_gains.as_ref().expect("an adaptive run");
+    for (name, a, b) in [
+        ("speed", &start.speed, &end.speed),
+        ("pitch", &start.pitch, &end.pitch),
+        ("depth", &start.depth, &end.depth),
+        ("heading", &start.heading, &end.heading),
+    ] {
+        let c = relative_change(a, b);
+        assert!(
+            c < 0.05,
+            "{name} gains moved {:.1} % over the hour",
+            100.0 * c
+        );
+    }
+    // And at no time in between (no bursting).
+    for d in &s.run.decisions {
+        let g0 = match d.loop_name.as_str() {
+            "speed" => &start.speed,
+            "pitch" => &start.pitch,
+            _ => &start.heading,
+        };
+        assert!(relative_change(g0, &d.gains) < 0.05, "{d:?}");
+    }
+}
+
+#[test]
+fn a_run_without_excitation_flies_the_fixed_gains_and_says_so() {
+    let (_, s) = transect();
+    assert!(s.run.decisions.len() >= 3 * 70, "{}", s.run.decisions.len());
+    for d in &s.run.decisions {
+        assert_eq!(d.outcome, Outcome::Refused, "{d:?}");
+        assert!(d.reason.starts_with("no excitation"), "{}", d.reason);
+    }
+    assert_eq!(
+        s.run.final_gains.as_ref().unwrap().pitch,
+        lolo_id::control::GainSet::nominal().pitch
+    );
+}
+
+#[test]
+fn the_decisions_are_in_the_log_with_their_schema() {
+    let (log, s) = transect();
+    let data = std::fs::read(log).unwrap();
+    let summary = mcap::Summary::read(&data).unwrap().unwrap();
+    let ch = summary
+        .channels
+        .values()
+        .find(|c| c.topic == "/lolo_id/adaptive")
+        .expect("the /lolo_id/adaptive channel");
+    let schema = ch.schema.as_ref().expect("its schema");
+    assert_eq!(schema.name, "lolo_id_msgs/msg/AdaptiveDecision");
+    assert_eq!(schema.encoding, "ros2msg");
+    let parsed = Schema::parse(&schema.name, std::str::from_utf8(&schema.data).unwrap()).unwrap();
+    let mut n = 0;
+    for m in mcap::MessageStream::new(&data).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic != "/lolo_id/adaptive" {
+            continue;
+        }
+        let v = decode(&parsed, &m.data).unwrap();
+        assert_eq!(
+            v.get("outcome_name").and_then(|x| x.as_str()),
+            Some("refused")
+        );
+        assert!(v.get("kp").and_then(|x| x.as_f64()).is_some());
+        n += 1;
+    }
+    assert_eq!(n, s.run.decisions.len());
+}
+
+#[test]
+fn record_adaptive_reports_its_decisions_and_refuses_a_bad_models_file() {
+    let dir = tmp("adaptive-cli");
+    let log = dir.join("q.mcap");
+    let models = nominal_models();
+    let (ok, out, err) = run(&[
+        "record",
+        "--plan",
+        "quick",
+        "--adaptive",
+        models.to_str().unwrap(),
+        "--dither",
+        "-o",
+        log.to_str().unwrap(),
+        "--force",
+    ]);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("adaptive controller (/lolo_id/adaptive)"),
+        "{out}"
+    );
+    let bad = dir.join("bad.json");
+    std::fs::write(&bad, "{}").unwrap();
+    let (ok, _, err) = run(&[
+        "record",
+        "--adaptive",
+        bad.to_str().unwrap(),
+        "-o",
+        log.to_str().unwrap(),
+        "--force",
+    ]);
+    assert!(!ok);
+    assert!(err.contains("not a models file"), "{err}");
+}
