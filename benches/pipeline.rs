@@ -34,6 +34,7 @@ fn main() {
     };
     let t0 = Instant::now();
     let rows = evaluate(&opts, |_| {}).expect("evaluate failed");
+    let rows = rows.cases;
     let met = rows.iter().filter(|r| r.verdict.starts_with("met")).count();
     println!(
         "evaluate --cases all: {:.2} s (target < 30 s), {met}/{} loop-cases met",

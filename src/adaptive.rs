@@ -651,7 +651,7 @@ pub fn summary(decisions: &[Decision]) -> Vec<String> {
                     None => reasons.push((1, key)),
                 }
             }
-            reasons.sort_by(|a, b| b.0.cmp(&a.0));
+            reasons.sort_by_key(|r| std::cmp::Reverse(r.0));
             let why = reasons
                 .iter()
                 .map(|(n, r)| format!("{n}× {r}"))

@@ -63,19 +63,19 @@ pub const TOPICS: &[(&str, &str)] = &[
     (topics::TRUTH_ODOM, "nav_msgs/msg/Odometry"),
     (topics::TRUTH_ACTUATORS, "lolo_id_msgs/msg/ActuatorState"),
     (topics::MANEUVER, "lolo_id_msgs/msg/Maneuver"),
-    (topics::ADAPTIVE, "lolo_id_msgs/msg/AdaptiveDecision"),
 ];
 
+/// The adaptive controller's topic: only in adaptive runs (after [`TOPICS`] in a log).
+pub const ADAPTIVE_TOPIC: (&str, &str) = (topics::ADAPTIVE, "lolo_id_msgs/msg/AdaptiveDecision");
+
 /// The topics a simulator log of this vehicle holds: [`TOPICS`], less those of a thruster it
-/// does not have (a single-propeller vehicle has no thruster 2, as on the real vehicle), and
-/// less /lolo_id/adaptive (only an adaptive run has it: see [`LogWriter::create_adaptive`]).
+/// does not have (a single-propeller vehicle has no thruster 2, as on the real vehicle).
 pub fn topics_for(params: &Params) -> Vec<(&'static str, &'static str)> {
     TOPICS
         .iter()
         .filter(|(t, _)| {
-            (params.propeller.count >= 2
-                || !matches!(*t, topics::THRUSTER2_CMD | topics::THRUSTER2_FB))
-                && *t != topics::ADAPTIVE
+            params.propeller.count >= 2
+                || !matches!(*t, topics::THRUSTER2_CMD | topics::THRUSTER2_FB)
         })
         .copied()
         .collect()
@@ -237,9 +237,9 @@ impl LogWriter {
         let mut channels = Vec::with_capacity(TOPICS.len());
         let mut present = topics_for(params);
         if adaptive {
-            present.push((topics::ADAPTIVE, "lolo_id_msgs/msg/AdaptiveDecision"));
+            present.push(ADAPTIVE_TOPIC);
         }
-        for (topic, ty) in TOPICS {
+        for (topic, ty) in TOPICS.iter().chain([&ADAPTIVE_TOPIC]) {
             if !present.iter().any(|(t, _)| t == topic) {
                 channels.push(None);
                 continue;
@@ -303,7 +303,11 @@ impl LogWriter {
     }
 
     fn topic(name: &str) -> usize {
-        TOPICS.iter().position(|(t, _)| *t == name).unwrap_or(0)
+        TOPICS
+            .iter()
+            .chain([&ADAPTIVE_TOPIC])
+            .position(|(t, _)| *t == name)
+            .unwrap_or(0)
     }
 
     fn command(&mut self, t: u64, c: &Command) -> Result<(), LogError> {
@@ -450,6 +454,7 @@ impl LogWriter {
         let bytes = std::fs::metadata(&self.path).map(|m| m.len()).unwrap_or(0);
         let messages = TOPICS
             .iter()
+            .chain([&ADAPTIVE_TOPIC])
             .zip(&self.counts)
             .zip(&self.channels)
             .filter(|(_, ch)| ch.is_some())
