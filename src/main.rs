@@ -105,6 +105,13 @@ enum Command {
         /// Overwrite an existing output
         #[arg(long)]
         force: bool,
+        /// Fly adaptively (indirect adaptive control, docs/guide/adaptive.md) over the offline
+        /// models in this file (from `estimate`); decisions are published on /lolo_id/adaptive
+        #[arg(long, value_name = "MODELS")]
+        adaptive: Option<PathBuf>,
+        /// Turn on the plan's small setpoint dither (its [dither] amplitudes, or the defaults)
+        #[arg(long)]
+        dither: bool,
     },
     /// Cut a log into maneuvers (from its annotations, or detected from the data)
     Segment {
@@ -399,6 +406,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             noise,
             gains,
             force,
+            adaptive,
+            dither,
         } => {
             let opts = RecordOptions {
                 output,
@@ -408,6 +417,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 noise,
                 gains,
                 force,
+                adaptive,
+                dither,
             };
             cmd_record(&opts)
         }
@@ -879,6 +890,12 @@ fn cmd_record(opts: &RecordOptions) -> anyhow::Result<ExitCode> {
         println!("{topic:<32} {n:>9}");
     }
     println!("{:<32} {:>9}", "total", total_msgs);
+    if !summary.run.decisions.is_empty() {
+        println!("adaptive controller (/lolo_id/adaptive):");
+        for line in lolo_id::adaptive::summary(&summary.run.decisions) {
+            println!("  {line}");
+        }
+    }
     if summary.run.interrupted {
         eprintln!(
             "interrupted: the log holds the first {:.1} s of {:.1} s and says so in its metadata",

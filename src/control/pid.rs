@@ -68,6 +68,8 @@ pub struct Pid {
     integral: f64,
     last_measurement: Option<f64>,
     filtered_rate: f64,
+    /// The last update's error, rate and output before the limits (for a bumpless retune).
+    last: Option<(f64, f64, f64)>,
 }
 
 impl Pid {
@@ -77,6 +79,7 @@ impl Pid {
             integral: 0.0,
             last_measurement: None,
             filtered_rate: 0.0,
+            last: None,
         }
     }
 
@@ -84,6 +87,20 @@ impl Pid {
         self.integral = 0.0;
         self.last_measurement = None;
         self.filtered_rate = 0.0;
+        self.last = None;
+    }
+
+    /// Swaps the gains without a bump: the integrator is set so that the new gains give, for
+    /// the last update's error and rate, the output the old ones gave (bumpless transfer). With
+    /// no update yet, or K_i = 0, the integrator keeps its value.
+    pub fn retune(&mut self, gains: PidGains) {
+        if let (Some((e, rate, out)), true) = (self.last, gains.ki != 0.0) {
+            let integral = (out - gains.kp * e + gains.kd * rate) / gains.ki;
+            if integral.is_finite() {
+                self.integral = integral;
+            }
+        }
+        self.gains = gains;
     }
 
     /// Preloads the integrator so that the output equals `output` for zero error (bumpless start).
@@ -124,6 +141,7 @@ impl Pid {
             self.integral = candidate;
         }
         let u = unsat_wo_i + g.ki * self.integral;
+        self.last = Some((e, y_dot, u));
         if u.is_finite() {
             u.clamp(g.output_min, g.output_max)
         } else {
@@ -216,5 +234,28 @@ mod tests {
         // A reference step: error jumps, measurement does not: no derivative kick.
         let u = pid.update(1.0, 0.0, 0.1);
         assert!((u - 2.0).abs() < 1e-12, "u = {u}");
+    }
+
+    #[test]
+    fn retune_keeps_the_output_at_the_switch() {
+        let mut p = Pid::new(gains());
+        let mut out = 0.0;
+        for k in 0..50 {
+            out = p.update_with_rate(0.3 - 0.002 * k as f64, 0.01, 0.05);
+        }
+        let (e, r) = (0.3 - 0.002 * 49.0, 0.01);
+        let mut q = p;
+        q.retune(PidGains {
+            kp: 1.5,
+            ki: 0.7,
+            kd: 0.2,
+            ..gains()
+        });
+        // The next update at the same error and rate gives the same output (the integrator
+        // moves by e·dt only).
+        let before = p.update_with_rate(e, r, 0.05);
+        let after = q.update_with_rate(e, r, 0.05);
+        assert!((before - out).abs() < 0.05, "{before} {out}");
+        assert!((after - before).abs() < 0.01, "{after} vs {before}");
     }
 }

@@ -12,6 +12,7 @@ use mcap::write::{WriteOptions, Writer};
 use super::cdr::CdrWriter;
 use super::schemas::schema_text;
 use super::LogError;
+use crate::adaptive::Decision;
 use crate::sim::{Event, ManeuverEvent, SimError, Sink};
 use crate::vehicle::dynamics::ix;
 use crate::vehicle::sensors::{ActuatorFeedback, NavMeasurement, NoiseConfig};
@@ -41,6 +42,7 @@ pub mod topics {
     pub const TRUTH_ODOM: &str = "/lolo/sim/truth/odom";
     pub const TRUTH_ACTUATORS: &str = "/lolo/sim/truth/actuators";
     pub const MANEUVER: &str = "/lolo_id/maneuver";
+    pub const ADAPTIVE: &str = "/lolo_id/adaptive";
 }
 
 /// Every topic a simulator log holds, with its message type, in a fixed order.
@@ -62,6 +64,9 @@ pub const TOPICS: &[(&str, &str)] = &[
     (topics::TRUTH_ACTUATORS, "lolo_id_msgs/msg/ActuatorState"),
     (topics::MANEUVER, "lolo_id_msgs/msg/Maneuver"),
 ];
+
+/// The adaptive controller's topic: only in adaptive runs (after [`TOPICS`] in a log).
+pub const ADAPTIVE_TOPIC: (&str, &str) = (topics::ADAPTIVE, "lolo_id_msgs/msg/AdaptiveDecision");
 
 /// The topics a simulator log of this vehicle holds: [`TOPICS`], less those of a thruster it
 /// does not have (a single-propeller vehicle has no thruster 2, as on the real vehicle).
@@ -194,6 +199,17 @@ impl LogWriter {
         params: &Params,
         noise: &NoiseConfig,
     ) -> Result<LogWriter, LogError> {
+        Self::create_adaptive(path, force, params, noise, false)
+    }
+
+    /// As [`LogWriter::create`]; with `adaptive`, the log also has the /lolo_id/adaptive topic.
+    pub fn create_adaptive(
+        path: &Path,
+        force: bool,
+        params: &Params,
+        noise: &NoiseConfig,
+        adaptive: bool,
+    ) -> Result<LogWriter, LogError> {
         let io = |e: std::io::Error| LogError::Io {
             path: path.display().to_string(),
             source: e,
@@ -219,8 +235,11 @@ impl LogWriter {
             .map_err(|e| mcap_err(path, e))?;
         let mut schema_ids: BTreeMap<&str, u16> = BTreeMap::new();
         let mut channels = Vec::with_capacity(TOPICS.len());
-        let present = topics_for(params);
-        for (topic, ty) in TOPICS {
+        let mut present = topics_for(params);
+        if adaptive {
+            present.push(ADAPTIVE_TOPIC);
+        }
+        for (topic, ty) in TOPICS.iter().chain([&ADAPTIVE_TOPIC]) {
             if !present.iter().any(|(t, _)| t == topic) {
                 channels.push(None);
                 continue;
@@ -284,7 +303,11 @@ impl LogWriter {
     }
 
     fn topic(name: &str) -> usize {
-        TOPICS.iter().position(|(t, _)| *t == name).unwrap_or(0)
+        TOPICS
+            .iter()
+            .chain([&ADAPTIVE_TOPIC])
+            .position(|(t, _)| *t == name)
+            .unwrap_or(0)
     }
 
     fn command(&mut self, t: u64, c: &Command) -> Result<(), LogError> {
@@ -372,6 +395,37 @@ impl LogWriter {
         self.put(Self::topic(topics::MANEUVER), t, &w.into_bytes())
     }
 
+    fn adaptive(&mut self, t: u64, d: &Decision) -> Result<(), LogError> {
+        let mut w = CdrWriter::new();
+        header(&mut w, t, "");
+        w.string(&d.loop_name);
+        w.u8(d.outcome as u8);
+        w.string(d.outcome.as_str());
+        w.string(&d.reason);
+        w.f64(d.information);
+        w.f64(d.prediction_error_ratio);
+        w.sequence_len(d.parameter_names.len());
+        for n in &d.parameter_names {
+            w.string(n);
+        }
+        w.sequence_len(d.parameters.len());
+        for v in &d.parameters {
+            w.f64(*v);
+        }
+        let g = &d.gains;
+        for v in [
+            g.kp,
+            g.ki,
+            g.kd,
+            g.setpoint_weight,
+            d.gain_margin_db,
+            d.phase_margin_deg,
+        ] {
+            w.f64(v);
+        }
+        self.put(Self::topic(topics::ADAPTIVE), t, &w.into_bytes())
+    }
+
     /// Writes the metadata records, the summary, and moves the file into place.
     pub fn finish(
         mut self,
@@ -400,6 +454,7 @@ impl LogWriter {
         let bytes = std::fs::metadata(&self.path).map(|m| m.len()).unwrap_or(0);
         let messages = TOPICS
             .iter()
+            .chain([&ADAPTIVE_TOPIC])
             .zip(&self.counts)
             .zip(&self.channels)
             .filter(|(_, ch)| ch.is_some())
@@ -429,6 +484,7 @@ impl Sink for LogWriter {
             Event::AttitudeDepth(n) => self.attitude_depth(t_ns, n),
             Event::Truth(x) => self.truth(t_ns, x),
             Event::Maneuver(m) => self.maneuver(t_ns, m),
+            Event::Adaptive(d) => self.adaptive(t_ns, d),
         };
         r.map_err(|e| SimError::Sink(e.to_string()))
     }

@@ -5,6 +5,7 @@
 mod big_bag;
 mod common;
 
+mod adaptive;
 mod calibration;
 mod fuzz;
 mod identify;
