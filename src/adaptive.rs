@@ -380,7 +380,15 @@ impl Adapter {
     /// An adapter over the offline design `tuned` (its plants, actuators, limits and each
     /// loop's ω) flying `fixed` first. A loop without an offline plant or design is not
     /// adapted (its decisions say why).
-    pub fn new(cfg: AdaptiveConfig, tuned: &TuneResult, fixed: &GainSet) -> Adapter {
+    /// `noise` gives each loop's equation-noise variance at 5 Hz (the offline ARX model's
+    /// residual variance): the prior covariance is stated in those units, so that the estimator
+    /// weighs data against the prior as a Bayesian update would (σ² = 1 otherwise).
+    pub fn new(
+        cfg: AdaptiveConfig,
+        tuned: &TuneResult,
+        fixed: &GainSet,
+        noise: &std::collections::BTreeMap<String, f64>,
+    ) -> Adapter {
         let [speed, pitch, heading] = loop_structures();
         let mut loops = vec![];
         let mut why = vec![];
@@ -401,6 +409,11 @@ impl Adapter {
             let built = offline(&tuned.plants, name).and_then(|(c, scale)| {
                 let omega = omega.ok_or_else(|| format!("{name}: no offline design"))?;
                 let (th0, p0) = arx_prior(name, &c, scale);
+                let var = noise
+                    .get(name)
+                    .copied()
+                    .filter(|v| *v > 0.0 && v.is_finite());
+                let p0: Vec<f64> = p0.iter().map(|p| p / var.unwrap_or(1.0)).collect();
                 let est = RecursiveEstimator::new(&th0, &p0, cfg.lambda, Forgetting::Regularised)
                     .map_err(|e| format!("{name}: {e}"))?;
                 Ok((c, omega, est, p0))
@@ -590,15 +603,34 @@ impl Adapter {
             checked.push("depth");
         }
         let a = &self.spec.auto;
+        let mut notes = vec![];
         for lp in checked {
             let m = loop_margins(&plants, lp, &set)?;
             if lp == name {
                 d.gain_margin_db = m.gain_margin_db;
                 d.phase_margin_deg = m.phase_margin_deg;
             }
-            if !(m.gain_margin_db >= a.min_gain_margin_db
-                && m.phase_margin_deg >= a.min_phase_margin_deg)
-            {
+            let ok = |m: &crate::tune::margins::Margins| {
+                m.gain_margin_db >= a.min_gain_margin_db
+                    && m.phase_margin_deg >= a.min_phase_margin_deg
+            };
+            // The depth loop is not adapted: a pitch update may not make its margins worse
+            // when the flown depth gains are already below the spec's on this plant.
+            let flown = (lp != name)
+                .then(|| loop_margins(&plants, lp, &self.current).ok())
+                .flatten();
+            if let Some(f) = flown.filter(|f| !ok(&m) && !ok(f)) {
+                if m.gain_margin_db >= f.gain_margin_db - 0.5
+                    && m.phase_margin_deg >= f.phase_margin_deg - 1.0
+                {
+                    notes.push(format!(
+                        "the {lp} loop was already below the margins (PM {:.0}°), not made worse (PM {:.0}°)",
+                        f.phase_margin_deg, m.phase_margin_deg
+                    ));
+                    continue;
+                }
+            }
+            if !ok(&m) {
                 return Err(format!(
                     "margins: the {lp} loop would have GM {:.1} dB, PM {:.0}° (< {:.1} dB, {:.0}°)",
                     m.gain_margin_db,
@@ -608,7 +640,6 @@ impl Adapter {
                 ));
             }
         }
-        let mut notes = vec![];
         if !moved.is_empty() {
             notes.push(format!(
                 "projected into ±{:.0} %: {}",

@@ -892,9 +892,17 @@ fn cmd_record(opts: &RecordOptions) -> anyhow::Result<ExitCode> {
     println!("{:<32} {:>9}", "total", total_msgs);
     if !summary.run.decisions.is_empty() {
         println!("adaptive controller (/lolo_id/adaptive):");
-        for line in lolo_id::adaptive::summary(&summary.run.decisions) {
+        let lines = lolo_id::adaptive::summary(&summary.run.decisions);
+        for line in &lines {
             println!("  {line}");
         }
+        let rrd = opts.output.with_extension("adaptive.rrd");
+        report_rec::write_adaptive(&summary.run.decisions, &lines, &rrd)
+            .with_context(|| format!("writing {}", rrd.display()))?;
+        println!(
+            "wrote {} (the decisions, gains and estimates over time)",
+            rrd.display()
+        );
     }
     if summary.run.interrupted {
         eprintln!(

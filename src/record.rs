@@ -106,7 +106,15 @@ fn adapter_for(path: &Path, gains: &GainSet) -> anyhow::Result<Adapter> {
         .with_context(|| format!("{} is not a models file", path.display()))?;
     crate::tune::check_models(&models)?;
     let tuned = crate::tune::tune(&models, &Spec::default(), gains);
-    let a = Adapter::new(AdaptiveConfig::default(), &tuned, gains);
+    // Each loop's equation noise at 5 Hz: the offline linear model's residual variance.
+    let noise: std::collections::BTreeMap<String, f64> = ["speed", "pitch", "heading"]
+        .iter()
+        .filter_map(|l| {
+            let m = models.get(&format!("{l}_linear"))?;
+            Some((l.to_string(), m.chosen_result()?.sigma2))
+        })
+        .collect();
+    let a = Adapter::new(AdaptiveConfig::default(), &tuned, gains, &noise);
     if let Some(why) = a.disabled() {
         eprintln!("note: {why}");
     }

@@ -773,3 +773,66 @@ pub fn write_survey(
     super::write_atomic(file, &bytes)?;
     Ok(())
 }
+
+/// The adaptive controller's report (`record --adaptive`): per loop, the gains flown and the
+/// estimates (continuous plant parameters) at each decision, the excitation measure and the
+/// outcome (1 applied, 0 refused, −1 reverted) on a `mission_time` timeline, and every
+/// decision with its reason as a text log.
+pub fn write_adaptive(
+    decisions: &[crate::adaptive::Decision],
+    summary: &[String],
+    file: &std::path::Path,
+) -> anyhow::Result<()> {
+    use crate::adaptive::Outcome;
+    let (rec, storage) = RecordingStreamBuilder::new("lolo-id adaptive")
+        .memory()
+        .map_err(|e| anyhow::anyhow!("opening the Rerun recording: {e}"))?;
+    for d in decisions {
+        rec.set_duration_secs("mission_time", d.t_s);
+        let base = format!("/adaptive/{}", d.loop_name);
+        for (k, v) in [("kp", d.gains.kp), ("ki", d.gains.ki), ("kd", d.gains.kd)] {
+            rec.log(format!("{base}/gains/{k}"), &rerun::Scalars::new([v]))?;
+        }
+        for (n, v) in d.parameter_names.iter().zip(&d.parameters) {
+            rec.log(format!("{base}/estimate/{n}"), &rerun::Scalars::new([*v]))?;
+        }
+        if d.information.is_finite() {
+            rec.log(
+                format!("{base}/excitation"),
+                &rerun::Scalars::new([d.information]),
+            )?;
+        }
+        let code = match d.outcome {
+            Outcome::Applied => 1.0,
+            Outcome::Refused => 0.0,
+            Outcome::Reverted => -1.0,
+        };
+        rec.log(format!("{base}/outcome"), &rerun::Scalars::new([code]))?;
+        rec.log(
+            "/adaptive/decisions",
+            &rerun::TextLog::new(format!(
+                "{}: {} — {}",
+                d.loop_name,
+                d.outcome.as_str(),
+                d.reason
+            )),
+        )?;
+    }
+    let md = format!(
+        "# Adaptive controller\n\n{}\n\nOutcome codes: 1 applied, 0 refused, −1 reverted.\n",
+        summary
+            .iter()
+            .map(|l| format!("- {l}"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
+    rec.log_static(
+        "/adaptive/summary",
+        &rerun::TextDocument::new(md).with_media_type(rerun::MediaType::markdown()),
+    )?;
+    rec.flush_blocking()?;
+    let bytes = rerun::sink::MemorySinkStorage::concat_memory_sinks_as_bytes(&[&storage])
+        .map_err(|e| anyhow::anyhow!("encoding the Rerun recording: {e}"))?;
+    super::write_atomic(file, &bytes)?;
+    Ok(())
+}

@@ -161,6 +161,11 @@ fn record_adaptive_reports_its_decisions_and_refuses_a_bad_models_file() {
         out.contains("adaptive controller (/lolo_id/adaptive)"),
         "{out}"
     );
+    // The Rerun report of the decisions, gains and estimates, beside the log.
+    let rrd = dir.join("q.adaptive.rrd");
+    assert!(std::fs::metadata(&rrd)
+        .map(|m| m.len() > 0)
+        .unwrap_or(false));
     let bad = dir.join("bad.json");
     std::fs::write(&bad, "{}").unwrap();
     let (ok, _, err) = run(&[
@@ -173,4 +178,53 @@ fn record_adaptive_reports_its_decisions_and_refuses_a_bad_models_file() {
     ]);
     assert!(!ok);
     assert!(err.contains("not a models file"), "{err}");
+}
+
+/// With excitation (the autotune plan's maneuvers and the dither) the adapter applies updates:
+/// each keeps the spec's margins on its estimated plant and moves no gain by more than 20 %.
+#[test]
+fn an_excited_run_applies_checked_rate_limited_updates() {
+    let dir = tmp("adaptive-excited");
+    let log = dir.join("excited.mcap");
+    let opts = RecordOptions {
+        output: log.clone(),
+        adaptive: Some(nominal_models()),
+        dither: true,
+        force: true,
+        ..RecordOptions::default()
+    };
+    let s = record(&opts, &AtomicBool::new(false), |_| {}).unwrap();
+    let applied: Vec<_> = s
+        .run
+        .decisions
+        .iter()
+        .filter(|d| d.outcome == Outcome::Applied)
+        .collect();
+    for name in ["speed", "heading"] {
+        assert!(
+            applied.iter().any(|d| d.loop_name == name),
+            "no {name} update applied: {:?}",
+            lolo_id::adaptive::summary(&s.run.decisions)
+        );
+    }
+    for d in &applied {
+        assert!(
+            d.gain_margin_db >= 6.0 && d.phase_margin_deg >= 45.0,
+            "{d:?}"
+        );
+        assert!(d.information >= 50.0, "{d:?}");
+    }
+    // Consecutive gains of a loop differ by at most the rate limit.
+    for name in ["speed", "pitch", "heading"] {
+        let g: Vec<&PidGains> = s
+            .run
+            .decisions
+            .iter()
+            .filter(|d| d.loop_name == name)
+            .map(|d| &d.gains)
+            .collect();
+        for w in g.windows(2) {
+            assert!(relative_change(w[0], w[1]) <= 0.2 + 1e-9, "{name}: {:?}", w);
+        }
+    }
 }
