@@ -8,6 +8,7 @@ use std::sync::atomic::AtomicBool;
 use anyhow::Context;
 use serde::Serialize;
 
+pub mod case5;
 pub mod laws;
 
 use crate::control::GainSet;
@@ -67,10 +68,16 @@ pub struct EvaluateOptions {
     pub seed: u64,
 }
 
-/// Parses `all` or `1,2,4`.
+/// Case 5: the vehicle changes during the mission (its scenarios and the vehicle before).
+pub const CASE5: [(&str, &str); 2] = [
+    ("case5-payload-release", "case1-mass"),
+    ("case5-fin-loss", "nominal"),
+];
+
+/// Parses `all` or `1,2,4` (5: the mid-mission changes).
 pub fn parse_cases(s: &str) -> anyhow::Result<Vec<u32>> {
     if s == "all" {
-        return Ok(CASES.iter().map(|c| c.0).collect());
+        return Ok(CASES.iter().map(|c| c.0).chain([5]).collect());
     }
     let mut out = Vec::new();
     for part in s.split(',') {
@@ -78,8 +85,8 @@ pub fn parse_cases(s: &str) -> anyhow::Result<Vec<u32>> {
             .trim()
             .parse()
             .map_err(|_| anyhow::anyhow!("--cases: `{part}` is not a case number (1–4, or all)"))?;
-        if !CASES.iter().any(|c| c.0 == n) {
-            anyhow::bail!("--cases: there is no case {n}; the cases are 1 (mass), 2 (mass, no saturation), 3 (elevator), 4 (rudder)");
+        if !CASES.iter().any(|c| c.0 == n) && n != 5 {
+            anyhow::bail!("--cases: there is no case {n}; the cases are 1 (mass), 2 (mass, no saturation), 3 (elevator), 4 (rudder), 5 (a change during the mission, flown adaptively)");
         }
         out.push(n);
     }
@@ -117,6 +124,9 @@ pub struct Evaluation {
     pub laws: laws::LawStudies,
     /// The speed step of cases 1 and 2, and how it was chosen.
     pub saturating_step: Option<String>,
+    /// Case 5: the steps after a mid-mission change, and its claims.
+    pub case5: Vec<case5::Case5Row>,
+    pub case5_findings: Vec<laws::Finding>,
 }
 
 /// The speed step of cases 1 and 2: from the tuned step's start to 97 % of the top speed the
@@ -192,12 +202,39 @@ pub fn evaluate(
         }
     }
     explain_limit_rows(&mut rows);
+    let (mut case5_rows, mut case5_findings) = (vec![], vec![]);
+    if opts.cases.contains(&5) {
+        for (scenario, before) in CASE5 {
+            progress(&format!("case 5 ({scenario}): fly the transect adaptively"));
+            let fitted;
+            let before_run = if before == "nominal" {
+                &nominal
+            } else {
+                fitted = record_and_fit(before, &opts.dir, &opts.spec, opts.seed)?;
+                &fitted
+            };
+            let c = case5::Case5 {
+                scenario,
+                before: before_run,
+                before_dir: &opts.dir.join(format!("{before}.fit")),
+            };
+            case5::run_case5(
+                &c,
+                &opts.dir,
+                opts.seed,
+                &mut case5_rows,
+                &mut case5_findings,
+            )?;
+        }
+    }
     progress("control laws: differential drive, feedback linearisation, gain schedule");
     let laws = laws::studies(&nominal.tuned)?;
     Ok(Evaluation {
         cases: rows,
         laws,
         saturating_step: saturating.map(|(_, how)| how),
+        case5: case5_rows,
+        case5_findings,
     })
 }
 

@@ -1,0 +1,172 @@
+//! Evaluation case 5 (METHOD.md §6, §8): the vehicle changes during the mission. The scenario
+//! flies the one-hour transect with the dither on, adaptively, from the gains fitted offline
+//! before the change; then, on the vehicle after the change, three gain sets fly the reference
+//! steps: the fixed nominal gains, the offline gains from before the change, and the adaptive
+//! gains as they stood a stated time after the change. Each is scored against the offline
+//! design's reference response (the response the design promises, which the adapter redesigns
+//! for at the same ω).
+
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+use anyhow::Context;
+use serde::Serialize;
+
+use super::laws::Finding;
+use crate::control::GainSet;
+use crate::pipeline::FitRun;
+use crate::record::{record, RecordOptions};
+use crate::sim::steps::{run_step, Loop, TruthPlant};
+use crate::vehicle::{Scenario, Vehicle};
+
+/// How long after the change the adaptive gains are taken, s.
+pub const AFTER_CHANGE_S: f64 = 1200.0;
+
+/// One step of one strategy on the vehicle after the change.
+#[derive(Debug, Clone, Serialize)]
+pub struct Case5Row {
+    pub scenario: String,
+    pub change: String,
+    pub lp: String,
+    pub strategy: String,
+    pub nise: f64,
+    pub overshoot_pct: f64,
+    pub rise_s: f64,
+    pub settling_s: f64,
+}
+
+/// The mid-mission changes: scenario, and the fit of the vehicle before the change.
+pub struct Case5<'a> {
+    pub scenario: &'a str,
+    pub before: &'a FitRun,
+    /// The folder `before` was fitted into (its models.json and gains.toml).
+    pub before_dir: &'a Path,
+}
+
+/// Runs one mid-mission change: the adaptive mission, then the steps after the change.
+pub fn run_case5(
+    c: &Case5,
+    dir: &Path,
+    seed: u64,
+    rows: &mut Vec<Case5Row>,
+    findings: &mut Vec<Finding>,
+) -> anyhow::Result<()> {
+    let (scenario, params) = Scenario::resolve(c.scenario)?;
+    let (at_s, after, what) = scenario
+        .changes_over(&params)?
+        .into_iter()
+        .next_back()
+        .with_context(|| format!("{}: no mid-mission change", c.scenario))?;
+    let adaptive = adaptive_gains(c, dir, seed, at_s + AFTER_CHANGE_S)?;
+    let vehicle = Vehicle::new(after);
+    let strategies = [
+        ("fixed nominal", GainSet::nominal()),
+        ("offline, before the change", c.before.tuned.gains.clone()),
+        ("adaptive", adaptive),
+    ];
+    let lim = c.before.tuned.step_limits();
+    let mut judged = Vec::new();
+    for lp in Loop::ALL {
+        let Some(l) = c
+            .before
+            .tuned
+            .get(lp.as_str())
+            .filter(|l| l.refused.is_none())
+        else {
+            continue;
+        };
+        let (Some(test), Some(reference)) = (l.step, l.reference.as_ref()) else {
+            continue;
+        };
+        let mut nise = Vec::new();
+        for (name, g) in &strategies {
+            let mut plant = TruthPlant::trimmed(vehicle.clone(), test.start_speed(), 20.0);
+            let r = run_step(&mut plant, g, &test, &lim);
+            let m = r.metrics();
+            let n = r.normalised_ise(reference);
+            nise.push(n);
+            rows.push(Case5Row {
+                scenario: c.scenario.into(),
+                change: format!("{what} at {at_s:.0} s"),
+                lp: lp.as_str().into(),
+                strategy: name.to_string(),
+                nise: n,
+                overshoot_pct: m.overshoot_pct,
+                rise_s: m.rise_time_s,
+                settling_s: m.settling_time_s,
+            });
+        }
+        judged.push((lp.as_str(), nise[0], nise[1], nise[2]));
+    }
+    findings.push(Finding {
+        study: format!("case 5, {} ({what})", c.scenario),
+        claim: format!(
+            "{:.0} s after the change the adaptive gains are closer to the design's response than the fixed nominal gains in every loop",
+            AFTER_CHANGE_S
+        ),
+        holds: !judged.is_empty() && judged.iter().all(|(_, fixed, _, ad)| ad < fixed),
+        figures: judged
+            .iter()
+            .map(|(lp, f, o, a)| format!("{lp}: nISE fixed {f:.4}, offline {o:.4}, adaptive {a:.4}"))
+            .collect::<Vec<_>>()
+            .join("; "),
+    });
+    Ok(())
+}
+
+/// Flies the transect adaptively (dither on) from the offline gains and returns the gains
+/// the adapter flew at `at_s`.
+fn adaptive_gains(c: &Case5, dir: &Path, seed: u64, at_s: f64) -> anyhow::Result<GainSet> {
+    let opts = RecordOptions {
+        output: dir.join(format!("{}.adaptive.mcap", c.scenario)),
+        scenario: c.scenario.into(),
+        plan: "transect".into(),
+        seed,
+        gains: Some(c.before_dir.join("gains.toml")),
+        adaptive: Some(c.before_dir.join("models.json")),
+        dither: true,
+        force: true,
+        ..RecordOptions::default()
+    };
+    let s = record(&opts, &AtomicBool::new(false), |_| {})
+        .with_context(|| format!("flying {} adaptively", c.scenario))?;
+    let mut g = c.before.tuned.gains.clone();
+    for d in s.run.decisions.iter().filter(|d| d.t_s <= at_s + 1e-9) {
+        match d.loop_name.as_str() {
+            "speed" => g.speed = d.gains,
+            "pitch" => g.pitch = d.gains,
+            "heading" => g.heading = d.gains,
+            _ => {}
+        }
+    }
+    Ok(g)
+}
+
+/// The rows and findings as Markdown.
+pub fn table(rows: &[Case5Row]) -> String {
+    let mut out = String::from(
+        "| scenario | change | loop | strategy | nISE | overshoot % | rise s | settling s |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        out.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            r.scenario,
+            r.change,
+            r.lp,
+            r.strategy,
+            super::f(r.nise, 4),
+            super::f(r.overshoot_pct, 1),
+            super::f(r.rise_s, 1),
+            super::f(r.settling_s, 0)
+        ));
+    }
+    out
+}
+
+pub fn csv(rows: &[Case5Row]) -> anyhow::Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for r in rows {
+        w.serialize(r)?;
+    }
+    Ok(w.into_inner().map_err(|e| e.into_error())?)
+}
