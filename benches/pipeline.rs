@@ -44,11 +44,13 @@ fn main() {
         .filter(|r| r.verdict.starts_with("met"))
         .count();
     let holds = ev.laws.findings.iter().filter(|f| f.holds).count();
+    let case5 = ev.case5_findings.iter().filter(|f| f.holds).count();
     println!(
-        "evaluate --cases all: {:.2} s (target < 30 s), {met}/{} loop-cases met, {holds}/{} claims of the laws' studies hold",
+        "evaluate --cases all: {:.2} s (target < 30 s), {met}/{} loop-cases met, {holds}/{} claims of the laws' studies hold, {case5}/{} of case 5",
         t0.elapsed().as_secs_f64(),
         judged.len(),
-        ev.laws.findings.len()
+        ev.laws.findings.len(),
+        ev.case5_findings.len()
     );
     let _ = std::fs::remove_dir_all(dir);
 }
