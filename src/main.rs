@@ -150,7 +150,7 @@ enum Command {
     },
     /// The evaluation cases: record and fit each changed vehicle, compare nominal and auto-tuned gains on it
     Evaluate {
-        /// Which cases: all, or a list such as 1,3 (1 mass, 2 mass without propeller saturation, 3 elevator lift, 4 rudder lift)
+        /// Which cases: all, or a list such as 1,3 (1 mass, 2 mass without propeller saturation, 3 elevator lift, 4 rudder lift, 5 a change during the mission flown adaptively)
         #[arg(long, default_value = "all")]
         cases: String,
         /// Folder for the logs, fits, evaluate.csv and results.md
