@@ -339,24 +339,6 @@ fn with_plant(plants: &Plants, name: &str, c: &[f64]) -> Plants {
     p
 }
 
-fn loop_gains<'a>(g: &'a GainSet, name: &str) -> &'a PidGains {
-    match name {
-        "speed" => &g.speed,
-        "pitch" => &g.pitch,
-        "depth" => &g.depth,
-        _ => &g.heading,
-    }
-}
-
-fn loop_gains_mut<'a>(g: &'a mut GainSet, name: &str) -> &'a mut PidGains {
-    match name {
-        "speed" => &mut g.speed,
-        "pitch" => &mut g.pitch,
-        "depth" => &mut g.depth,
-        _ => &mut g.heading,
-    }
-}
-
 /// Moves each of K_p, K_i, K_d from `cur` towards `target` by at most `frac` of its current
 /// value (a gain at 0 stays at 0; no sign change). Returns the limited gains and whether a
 /// limit acted.
@@ -501,7 +483,7 @@ impl Adapter {
             prediction_error_ratio: f64::NAN,
             parameter_names: names(&name),
             parameters: vec![],
-            gains: *loop_gains(&self.current, &name),
+            gains: *self.current.loop_gains(&name),
             gain_margin_db: f64::NAN,
             phase_margin_deg: f64::NAN,
         };
@@ -516,7 +498,7 @@ impl Adapter {
             if ratio > self.cfg.revert_ratio {
                 self.restore(&name, &good);
                 d.outcome = Outcome::Reverted;
-                d.gains = *loop_gains(&self.current, &name);
+                d.gains = *self.current.loop_gains(&name);
                 d.reason = format!(
                     "prediction error {ratio:.1}× the one at the update (> {:.1}×): the last good gains restored",
                     self.cfg.revert_ratio
@@ -538,7 +520,7 @@ impl Adapter {
                 l.applied_theta = Some(th);
                 l.probation = Some(good);
                 d.outcome = Outcome::Applied;
-                d.gains = *loop_gains(&self.current, &name);
+                d.gains = *self.current.loop_gains(&name);
             }
             Err(why) => d.reason = why,
         }
@@ -547,7 +529,7 @@ impl Adapter {
 
     /// Puts back the loop's gains (and for pitch the depth loop's) from `good`.
     fn restore(&mut self, name: &str, good: &GainSet) {
-        *loop_gains_mut(&mut self.current, name) = *loop_gains(good, name);
+        *self.current.loop_gains_mut(name) = *good.loop_gains(name);
         if name == "pitch" {
             self.current.depth = good.depth;
         }
@@ -560,7 +542,7 @@ impl Adapter {
         if let Some(why) = &self.disabled {
             return Err(why.clone());
         }
-        if loop_gains(&self.current, name).law != crate::control::laws::Law::Pid {
+        if self.current.loop_gains(name).law != crate::control::laws::Law::Pid {
             return Err(format!(
                 "{name} runs the feedback-linearised law: not adapted"
             ));
@@ -594,10 +576,10 @@ impl Adapter {
         let plants = with_plant(&self.plants, name, &c);
         let designed = design_at(&plants, &self.spec, &self.current, name, l.omega)
             .map_err(|e| format!("the redesign failed: {e}"))?;
-        let cur = loop_gains(&self.current, name);
-        let (g, limited) = rate_limited(cur, loop_gains(&designed, name), self.cfg.max_gain_change);
+        let cur = self.current.loop_gains(name);
+        let (g, limited) = rate_limited(cur, designed.loop_gains(name), self.cfg.max_gain_change);
         let mut set = self.current.clone();
-        *loop_gains_mut(&mut set, name) = g;
+        *set.loop_gains_mut(name) = g;
         let mut checked = vec![name];
         if name == "pitch" {
             checked.push("depth");

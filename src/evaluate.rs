@@ -427,6 +427,11 @@ pub fn table(rows: &[CaseRow]) -> String {
 }
 
 pub fn csv(rows: &[CaseRow]) -> anyhow::Result<Vec<u8>> {
+    csv_of(rows)
+}
+
+/// Rows as CSV, a column per field.
+pub fn csv_of<T: Serialize>(rows: &[T]) -> anyhow::Result<Vec<u8>> {
     let mut w = csv::Writer::from_writer(Vec::new());
     for r in rows {
         w.serialize(r)?;

@@ -210,6 +210,25 @@ impl GainSet {
         g
     }
 
+    /// The gains of the loop named `name` (speed, pitch, depth; anything else: heading).
+    pub fn loop_gains(&self, name: &str) -> &PidGains {
+        match name {
+            "speed" => &self.speed,
+            "pitch" => &self.pitch,
+            "depth" => &self.depth,
+            _ => &self.heading,
+        }
+    }
+
+    pub fn loop_gains_mut(&mut self, name: &str) -> &mut PidGains {
+        match name {
+            "speed" => &mut self.speed,
+            "pitch" => &mut self.pitch,
+            "depth" => &mut self.depth,
+            _ => &mut self.heading,
+        }
+    }
+
     /// A gain set file, the loops it lacks taken from the nominal set (their names returned).
     pub fn load(path: &Path) -> Result<(GainSet, Vec<&'static str>), ControlError> {
         let text = std::fs::read_to_string(path).map_err(|e| ControlError::Io {

@@ -164,9 +164,5 @@ pub fn table(rows: &[Case5Row]) -> String {
 }
 
 pub fn csv(rows: &[Case5Row]) -> anyhow::Result<Vec<u8>> {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    for r in rows {
-        w.serialize(r)?;
-    }
-    Ok(w.into_inner().map_err(|e| e.into_error())?)
+    super::csv_of(rows)
 }

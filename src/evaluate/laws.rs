@@ -276,15 +276,7 @@ fn feedback_linearisation(cx: &Cx, out: &mut LawStudies) {
             ..lin
         };
         let (mut pid_rows, mut fl_rows) = (Vec::new(), Vec::new());
-        // The pitch step the elevator can hold at the lowest speed too (authority ∝ u²).
-        let base = if name == "pitch" {
-            StepTest {
-                amplitude: base.amplitude * (SPEEDS[0] / base.u0).powi(2).min(1.0),
-                ..base
-            }
-        } else {
-            base
-        };
+        let base = held_at_low_speed(name, base);
         for &u in &SPEEDS {
             let test = StepTest { u0: u, ..base };
             // Speed steps must stay below the top speed: centred lower at the top of the range.
@@ -331,6 +323,18 @@ fn feedback_linearisation(cx: &Cx, out: &mut LawStudies) {
     }
 }
 
+/// The pitch step scaled so that the elevator can hold it at the lowest speed of the studies
+/// too (its authority ∝ u²); other loops' steps as they are.
+fn held_at_low_speed(name: &str, base: StepTest) -> StepTest {
+    match name {
+        "pitch" => StepTest {
+            amplitude: base.amplitude * (SPEEDS[0] / base.u0).powi(2).min(1.0),
+            ..base
+        },
+        _ => base,
+    }
+}
+
 /// Rise time max/min and overshoot max − min (points) over a set of steps.
 fn spread(rows: &[LawRow]) -> (f64, f64) {
     let rise: Vec<f64> = rows.iter().map(|r| r.rise_s).collect();
@@ -363,14 +367,7 @@ fn schedule(cx: &Cx, out: &mut LawStudies) {
         let Some(base) = step_of(cx, name) else {
             continue;
         };
-        let base = if name == "pitch" {
-            StepTest {
-                amplitude: base.amplitude * (SPEEDS[0] / base.u0).powi(2).min(1.0),
-                ..base
-            }
-        } else {
-            base
-        };
+        let base = held_at_low_speed(name, base);
         let mut pairs = Vec::new();
         for &u in SPEEDS.iter().filter(|u| (**u - base.u0).abs() > 0.3) {
             let test = StepTest { u0: u, ..base };
@@ -449,9 +446,5 @@ pub fn table(s: &LawStudies) -> String {
 }
 
 pub fn csv(s: &LawStudies) -> anyhow::Result<Vec<u8>> {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    for r in &s.rows {
-        w.serialize(r)?;
-    }
-    Ok(w.into_inner().map_err(|e| e.into_error())?)
+    super::csv_of(&s.rows)
 }

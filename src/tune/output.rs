@@ -19,15 +19,6 @@ pub const ROS_NODES: [(&str, &str); 4] = [
     ("heading", "/lolo/ctrl/heading_pid"),
 ];
 
-fn loop_gains<'a>(g: &'a GainSet, name: &str) -> &'a PidGains {
-    match name {
-        "speed" => &g.speed,
-        "pitch" => &g.pitch,
-        "depth" => &g.depth,
-        _ => &g.heading,
-    }
-}
-
 /// The ROS 2 parameter file of the given loops.
 pub fn ros2_params(g: &GainSet, loops: &[&str], title: &str) -> String {
     let mut out = format!("# {title}\n# Load with: ros2 param load <node> <this file> (one section per controller node)\n");
@@ -35,7 +26,7 @@ pub fn ros2_params(g: &GainSet, loops: &[&str], title: &str) -> String {
         if !loops.contains(&name) {
             continue;
         }
-        let p = loop_gains(g, name);
+        let p = g.loop_gains(name);
         let _ = writeln!(out, "{node}:\n  ros__parameters:");
         for (k, v) in [
             ("kp", p.kp),
