@@ -549,7 +549,7 @@ impl Adapter {
         }
         if l.missing > 0 && l.rows.is_empty() {
             return Err(format!(
-                "no excitation: the {name} loop's signals are missing ({} samples not measured)",
+                "signals missing: the {name} loop's measurements are not finite ({} samples): its fixed gains are flown",
                 l.missing
             ));
         }

@@ -37,6 +37,20 @@ pub struct NoiseConfig {
     pub depth_quantum_m: f64,
     #[serde(default)]
     pub fin_quantum_deg: f64,
+    /// Sensors that have failed: their readings are NaN (a DVL without bottom lock, a dead
+    /// gyro), as a vehicle's driver publishes them.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub failed: Vec<FailedSensor>,
+}
+
+/// A sensor that can fail.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FailedSensor {
+    /// The body velocity (DVL).
+    Velocity,
+    /// The body rates (gyro).
+    Gyro,
 }
 
 fn twenty() -> f64 {
@@ -62,6 +76,7 @@ impl NoiseConfig {
             rate_bias_deg_s: [0.0; 3],
             depth_quantum_m: 0.0,
             fin_quantum_deg: 0.0,
+            failed: vec![],
         }
     }
 
@@ -211,6 +226,12 @@ impl Sensors {
                 x[ix::P + i] + (c.rate_bias_deg_s[i] + self.noise(c.rate_sigma_deg_s)) * deg;
         }
         m.attitude_rad[2] = super::dynamics::wrap_angle(m.attitude_rad[2]);
+        for f in &c.failed {
+            match f {
+                FailedSensor::Velocity => m.velocity_body_m_s = [f64::NAN; 3],
+                FailedSensor::Gyro => m.rate_body_rad_s = [f64::NAN; 3],
+            }
+        }
         m.depth_m = quantise(
             x[ix::Z] + c.depth_bias_m + self.noise(c.depth_sigma_m),
             c.depth_quantum_m,

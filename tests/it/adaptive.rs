@@ -262,3 +262,46 @@ fn case_5_adaptive_gains_beat_the_fixed_ones_after_a_mid_mission_change() {
         }
     }
 }
+
+/// A failed sensor (the DVL's velocity NaN, as a driver publishes it without bottom lock): the
+/// speed loop cannot estimate, so every one of its decisions says so and its fixed gains are
+/// flown to the end, while the loops whose sensors work still adapt.
+#[test]
+fn a_failed_sensor_leaves_its_loop_on_the_fixed_gains_and_says_so() {
+    let dir = tmp("adaptive-failed");
+    let noise = dir.join("dvl-failed.toml");
+    let mut text =
+        toml::to_string(&lolo_id::vehicle::sensors::NoiseConfig::default_noise()).unwrap();
+    text.push_str("failed = [\"velocity\"]\n");
+    std::fs::write(&noise, text).unwrap();
+    let opts = RecordOptions {
+        output: dir.join("failed.mcap"),
+        adaptive: Some(nominal_models()),
+        dither: true,
+        noise: noise.to_str().unwrap().into(),
+        force: true,
+        ..RecordOptions::default()
+    };
+    let s = record(&opts, &AtomicBool::new(false), |_| {}).unwrap();
+    let speed: Vec<_> = s
+        .run
+        .decisions
+        .iter()
+        .filter(|d| d.loop_name == "speed")
+        .collect();
+    assert!(!speed.is_empty());
+    for d in &speed {
+        assert_eq!(d.outcome, Outcome::Refused, "{d:?}");
+        assert!(d.reason.starts_with("signals missing"), "{}", d.reason);
+    }
+    let fixed = lolo_id::control::GainSet::nominal();
+    assert_eq!(s.run.final_gains.as_ref().unwrap().speed, fixed.speed);
+    assert!(
+        s.run
+            .decisions
+            .iter()
+            .any(|d| d.loop_name == "heading" && d.outcome == Outcome::Applied),
+        "{:?}",
+        lolo_id::adaptive::summary(&s.run.decisions)
+    );
+}
