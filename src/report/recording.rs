@@ -767,11 +767,7 @@ pub fn write_survey(
         &rerun::TextDocument::new(summary.to_string())
             .with_media_type(rerun::MediaType::markdown()),
     )?;
-    rec.flush_blocking()?;
-    let bytes = rerun::sink::MemorySinkStorage::concat_memory_sinks_as_bytes(&[&storage])
-        .map_err(|e| anyhow::anyhow!("encoding the Rerun recording: {e}"))?;
-    super::write_atomic(file, &bytes)?;
-    Ok(())
+    finish_in_file(&rec, &storage, file)
 }
 
 /// The adaptive controller's report (`record --adaptive`): per loop, the gains flown and the
@@ -830,8 +826,17 @@ pub fn write_adaptive(
         "/adaptive/summary",
         &rerun::TextDocument::new(md).with_media_type(rerun::MediaType::markdown()),
     )?;
+    finish_in_file(&rec, &storage, file)
+}
+
+/// Flushes a recording kept in memory and writes it to `file` atomically.
+fn finish_in_file(
+    rec: &RecordingStream,
+    storage: &rerun::sink::MemorySinkStorage,
+    file: &std::path::Path,
+) -> anyhow::Result<()> {
     rec.flush_blocking()?;
-    let bytes = rerun::sink::MemorySinkStorage::concat_memory_sinks_as_bytes(&[&storage])
+    let bytes = rerun::sink::MemorySinkStorage::concat_memory_sinks_as_bytes(&[storage])
         .map_err(|e| anyhow::anyhow!("encoding the Rerun recording: {e}"))?;
     super::write_atomic(file, &bytes)?;
     Ok(())
