@@ -80,9 +80,7 @@ fn step_of(cx: &Cx, name: &str) -> Option<StepTest> {
 
 /// The design's response: the linear models at the design speed, rudders only, fixed gains.
 fn reference(cx: &Cx, test: &StepTest, design_u: f64) -> Response {
-    let mut g = plain(&cx.tuned.gains);
-    g.speed.law = Law::Pid;
-    g.pitch.law = Law::Pid;
+    let g = plain(&cx.tuned.gains);
     let t = StepTest {
         u0: design_u,
         ..*test
