@@ -1,11 +1,10 @@
 //! Indirect adaptive control (seed 3.4.1; METHOD.md §6): the autopilot flies a gain set while
-//! recursive estimators follow the linear loop models (speed, pitch, heading: the ARX models of
-//! METHOD.md §3.3, at 5 Hz); every `period_s` each loop's gains are redesigned from the current
+//! recursive IV estimators follow the linear loop models (speed, pitch, heading: the ARX models
+//! of METHOD.md §3.3, at 5 Hz, on the signals the offline plant was fitted on); every `period_s` each loop's gains are redesigned from the current
 //! estimate by the same pole placement at the same ω as the offline design, and applied only
 //! when every safeguard holds:
-//! 1. persistent excitation: a covariance test, min over the dynamic parameters of
-//!    P0_jj/P_jj − 1 ≥ `min_information` (the data outweigh the prior that many times in every
-//!    one), and no missing signal;
+//! 1. persistent excitation: a covariance test, every continuous parameter the design uses
+//!    known to `max_relative_std_err` (1σ, relative), and no missing signal;
 //! 2. the estimate has a stable continuous counterpart, projected into ±`bound_fraction` of
 //!    the offline plant (signs fixed);
 //! 3. each gain moves by at most `max_gain_change` (relative) per update;
@@ -17,11 +16,12 @@
 //!
 //! Every decision is a [`Decision`], published on `/lolo_id/adaptive`.
 
+use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
 use crate::control::{GainSet, PidGains};
 use crate::ident::estimate::loop_structures;
-use crate::ident::linear::continuous_values;
+use crate::ident::linear::{continuous_gradient, continuous_values};
 use crate::ident::recursive::{Forgetting, RecursiveEstimator};
 use crate::ident::structures::Arx;
 use crate::tune::plants::Plants;
@@ -36,8 +36,9 @@ pub struct AdaptiveConfig {
     pub period_s: f64,
     /// The estimators' forgetting factor per 5 Hz sample (memory 1/(1 − λ) samples).
     pub lambda: f64,
-    /// Persistent-excitation threshold on min_j P0_jj/P_jj − 1 (see [`Decision::information`]).
-    pub min_information: f64,
+    /// Persistent excitation: updates need every continuous parameter known to this relative
+    /// standard error (see [`Decision::relative_std_err`]).
+    pub max_relative_std_err: f64,
     /// Plausible bounds: each continuous parameter within ±this fraction of the offline one.
     pub bound_fraction: f64,
     /// Largest relative change of a gain per update.
@@ -47,6 +48,25 @@ pub struct AdaptiveConfig {
     pub revert_ratio: f64,
     /// The loops adapted.
     pub loops: Vec<String>,
+    /// The online estimator: `iv` (recursive IV with closed-loop-valid instruments, the
+    /// default) or `rls` (recursive least squares: biased on closed-loop data with measurement
+    /// noise).
+    pub estimator: OnlineEstimator,
+}
+
+/// The online estimator of each loop (see [`AdaptiveConfig::estimator`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OnlineEstimator {
+    /// Recursive IV (seed Algorithm 1): the instruments are the regressors with the measured
+    /// outputs replaced by an auxiliary model's (the running estimate simulated from the
+    /// measured inputs), taken `na` samples back (and the inputs one more), so that no
+    /// instrument holds the measurement noise of the samples the equation error is made of
+    /// (y[k+1] … y[k+1−na]) — which, in closed loop, the recent inputs do: the controller
+    /// feeds the noise back.
+    Iv,
+    /// Recursive least squares.
+    Rls,
 }
 
 impl Default for AdaptiveConfig {
@@ -54,12 +74,88 @@ impl Default for AdaptiveConfig {
         AdaptiveConfig {
             period_s: 45.0,
             lambda: 1.0 - 1.0 / 1500.0,
-            min_information: 50.0,
+            max_relative_std_err: 0.1,
             bound_fraction: 0.5,
             max_gain_change: 0.2,
             revert_ratio: 4.0,
             loops: vec!["speed".into(), "pitch".into(), "heading".into()],
+            estimator: OnlineEstimator::Iv,
         }
+    }
+}
+
+/// A settings file the adapter cannot run with.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("reading the adaptive settings {path}: {source}")]
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("the adaptive settings {path} are not valid: {message}")]
+    Parse { path: String, message: String },
+    #[error("the adaptive settings {path}: {message}")]
+    Value { path: String, message: String },
+}
+
+impl AdaptiveConfig {
+    /// Reads and checks a settings file (TOML; keys left out keep their defaults).
+    pub fn load(path: &std::path::Path) -> Result<AdaptiveConfig, ConfigError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: p.clone(),
+            source,
+        })?;
+        let cfg: AdaptiveConfig = toml::from_str(&text).map_err(|e| ConfigError::Parse {
+            path: p.clone(),
+            message: e.message().to_string(),
+        })?;
+        cfg.check()
+            .map_err(|message| ConfigError::Value { path: p, message })?;
+        Ok(cfg)
+    }
+
+    /// Refuses settings the adapter cannot run with, naming the key.
+    pub fn check(&self) -> Result<(), String> {
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        if !positive(self.period_s) {
+            return Err(format!("period_s must be > 0 s, not {}", self.period_s));
+        }
+        if !(self.lambda > 0.0 && self.lambda <= 1.0) {
+            return Err(format!("lambda must be in (0, 1], not {}", self.lambda));
+        }
+        if !positive(self.max_relative_std_err) {
+            return Err(format!(
+                "max_relative_std_err must be > 0, not {}",
+                self.max_relative_std_err
+            ));
+        }
+        if !(positive(self.bound_fraction) && self.bound_fraction < 1.0) {
+            return Err(format!(
+                "bound_fraction must be in (0, 1) (signs are fixed), not {}",
+                self.bound_fraction
+            ));
+        }
+        if !positive(self.max_gain_change) {
+            return Err(format!(
+                "max_gain_change must be > 0, not {}",
+                self.max_gain_change
+            ));
+        }
+        if !(self.revert_ratio.is_finite() && self.revert_ratio > 1.0) {
+            return Err(format!(
+                "revert_ratio must be > 1, not {}",
+                self.revert_ratio
+            ));
+        }
+        if let Some(l) = self
+            .loops
+            .iter()
+            .find(|l| !["speed", "pitch", "heading"].contains(&l.as_str()))
+        {
+            return Err(format!("loops: no loop named {l} (speed, pitch, heading)"));
+        }
+        Ok(())
     }
 }
 
@@ -90,8 +186,9 @@ pub struct Decision {
     pub loop_name: String,
     pub outcome: Outcome,
     pub reason: String,
-    /// The persistent-excitation measure: min over the dynamic parameters of P0_jj/P_jj − 1.
-    pub information: f64,
+    /// The persistent-excitation measure: the largest relative standard error of the
+    /// continuous parameters (K, T; pitch K, a1, a2) from the data and the prior.
+    pub relative_std_err: f64,
     /// The probation's prediction-error variance over the one at the last update (NaN: none).
     pub prediction_error_ratio: f64,
     /// The continuous estimates (projected): speed and heading `K`, `T`; pitch `K`, `a1`, `a2`.
@@ -109,9 +206,13 @@ pub struct Sample {
     pub u: f64,
     pub theta: f64,
     pub r: f64,
+    /// The propellers' mean commanded speed, RPM.
     pub rpm_cmd: f64,
-    pub elevator_cmd: f64,
-    pub rudder_cmd: f64,
+    /// The propellers' mean measured speed (driver feedback), RPM.
+    pub rpm: f64,
+    /// The measured fin angles (driver feedback), rad.
+    pub elevator: f64,
+    pub rudder: f64,
 }
 
 /// 5 Hz samples from the 20 Hz control rate: block means (an anti-alias filter).
@@ -122,14 +223,26 @@ const DECIMATE: usize = 4;
 struct LoopAdapter {
     name: String,
     arx: Arx,
+    /// The instruments' structure: `arx` with the input one sample later (x[k−1] for x[k]).
+    instruments: Option<Arx>,
+    /// Whether the input is the command (the offline plant has the actuator's lag inside).
+    from_command: bool,
     est: RecursiveEstimator,
-    /// The prior covariance's diagonal.
+    /// The prior covariance's diagonal, in the equation noise's units, and that noise's
+    /// variance (1 when the models file does not give it).
     p0: Vec<f64>,
+    noise_var: f64,
+    /// The prior's θ (the offline plant discretised).
+    theta0: Vec<f64>,
     omega: f64,
     /// The offline plant's continuous parameters (the bounds' centre).
     nominal: Vec<f64>,
     xs: Vec<f64>,
     ys: Vec<f64>,
+    /// The auxiliary model's outputs (the instruments' outputs), aligned with `ys`.
+    ya: Vec<f64>,
+    /// The largest |output| measured so far (the auxiliary model's divergence bound).
+    largest: f64,
     block: (f64, f64, usize),
     missing: usize,
     /// The period's regression rows (φ, y), for the prediction errors.
@@ -143,23 +256,75 @@ struct LoopAdapter {
 }
 
 impl LoopAdapter {
-    /// The persistent-excitation measure, a covariance test: min over the dynamic parameters
-    /// (not the offset) of P0_jj/P_jj − 1, how many times the data outweigh the prior in each.
-    /// With regularised forgetting P ≤ P0, so it is ≥ 0 and falls back to 0 when the
-    /// excitation stops.
-    fn information(&self) -> f64 {
+    /// The persistent-excitation measure, a covariance test in the parameters the redesign
+    /// uses: the largest relative standard error σ_c/|c_offline| over the continuous
+    /// parameters c (K, T; pitch K, a1, a2), σ_c² = σ²·gᵀ(P0⁻¹ + R)⁻¹g with g = ∂c/∂θ at the
+    /// offline plant (the centre of the bounds; an estimate gone astray would judge itself), σ² the equation noise, P0 the prior in its units and R = Σλ^{t−k}ζζᵀ the
+    /// forgetting-weighted information of the instruments over the dynamic coefficients,
+    /// the offset left free (its Schur complement: a steady trim tells nothing). The
+    /// instruments, not the regressors: measurement noise makes Σφφᵀ grow without telling
+    /// anything of the plant (a vehicle holding depth "excites" θ[k] with its sensor noise),
+    /// and the IV's own covariance is unreliable where the instruments hardly correlate
+    /// with the regressors; the auxiliary outputs hold no measurement noise. Without
+    /// excitation it returns to the prior's (±50 % on T, more on pitch's
+    /// K = Σb/(1 + a1 + a2)). Collinear regressors (θ[k], θ[k−1] at 5 Hz) leave single ARX
+    /// coefficients undetermined while the continuous parameters are known: the test asks
+    /// for what the design needs.
+    fn relative_std_err(&self) -> f64 {
+        let Some((_, grad)) = continuous_gradient(&self.arx, &self.theta0, H) else {
+            return f64::INFINITY;
+        };
         let n = self.est.len();
-        let p = self.est.p();
-        (0..n - usize::from(self.arx.offset))
-            .map(|j| self.p0[j] / p[j * n + j] - 1.0)
-            .fold(f64::INFINITY, f64::min)
+        let nd = n - usize::from(self.arx.offset);
+        let r = self.est.instrument_information();
+        let last = n * n - 1;
+        let rd = |a: usize, b: usize| {
+            let v = r[a * n + b];
+            if self.arx.offset && r[last] > 0.0 {
+                v - r[a * n + n - 1] * r[b * n + n - 1] / r[last]
+            } else {
+                v
+            }
+        };
+        // (P0⁻¹ + R)⁻¹ = D (I + D R D)⁻¹ D with D = P0^½ (well scaled whatever the units).
+        let d: Vec<f64> = self.p0[..nd].iter().map(|v| v.sqrt()).collect();
+        let m = DMatrix::from_fn(nd, nd, |a, b| {
+            f64::from(u8::from(a == b)) + d[a] * rd(a, b) * d[b]
+        });
+        let Some(chol) = m.cholesky() else {
+            return f64::INFINITY;
+        };
+        // continuous_values: first order [T, K, T63], pitch [K, a1, a2]; `nominal` is in
+        // the order of `names`: [K, T] or [K, a1, a2].
+        let order: &[usize] = if self.name == "pitch" {
+            &[0, 1, 2]
+        } else {
+            &[1, 0]
+        };
+        order
+            .iter()
+            .zip(&self.nominal)
+            .map(|(&i, c0)| {
+                let gd = DVector::from_fn(nd, |a, _| grad[i][a] * d[a]);
+                let var = self.noise_var * gd.dot(&chol.solve(&gd));
+                if var.is_finite() {
+                    var.max(0.0).sqrt() / c0.abs()
+                } else {
+                    f64::INFINITY
+                }
+            })
+            .fold(0.0, f64::max)
     }
 
+    /// The loop model's input and output: the signals the offline plant was fitted on (the
+    /// measured fin angles; the commanded propeller speed when the offline speed plant has the
+    /// propeller's lag inside, else the measured one).
     fn signals(&self, s: &Sample) -> (f64, f64) {
         match self.name.as_str() {
-            "speed" => (s.rpm_cmd, s.u),
-            "pitch" => (s.elevator_cmd, s.theta),
-            _ => (s.rudder_cmd, s.r),
+            "speed" if self.from_command => (s.rpm_cmd, s.u),
+            "speed" => (s.rpm, s.u),
+            "pitch" => (s.elevator, s.theta),
+            _ => (s.rudder, s.r),
         }
     }
 
@@ -177,22 +342,70 @@ impl LoopAdapter {
             return;
         }
         let n = self.block.2 as f64;
-        self.xs.push(self.block.0 / n);
-        self.ys.push(self.block.1 / n);
+        let (x, y) = (self.block.0 / n, self.block.1 / n);
         self.block = (0.0, 0.0, 0);
-        let need = self.arx.na.max(self.arx.nb) + 1;
-        if self.xs.len() > need {
-            self.xs.remove(0);
-            self.ys.remove(0);
-        }
-        if self.xs.len() < need {
+        self.push(x, y);
+        // Row k: y[k+1] from the outputs up to k and the inputs up to k; the instruments are
+        // the auxiliary regressors of row k − na + 1 with the inputs one sample later: the
+        // auxiliary outputs up to k − na + 1 come from the inputs up to k − na, the inputs
+        // from k − na back, none of them touched by the noise of y[k+1−na] … y[k+1].
+        let lag = self.arx.na.saturating_sub(1);
+        if self.xs.len() < self.window() {
             return;
         }
         let k = self.xs.len() - 2;
         let phi = self.arx.regressors(&self.xs, &self.ys, k);
-        let y = self.ys[k + 1];
-        self.est.update(&phi, y);
+        match &self.instruments {
+            Some(iv) => {
+                let zeta = iv.regressors(&self.xs, &self.ya, k - lag);
+                self.est.update_iv(&phi, &zeta, y);
+            }
+            None => {
+                self.est.update(&phi, y);
+            }
+        }
         self.rows.push((phi, y));
+    }
+
+    /// The samples a row and its instruments need: the model's order, one for the target,
+    /// one for the instruments' later input, `na − 1` for their lag.
+    fn window(&self) -> usize {
+        let a = &self.arx;
+        a.na.max(a.nb + a.delay) + 2 + a.na.saturating_sub(1)
+    }
+
+    /// Appends a 5 Hz sample, and the auxiliary model's output for it (the running estimate
+    /// one step on from its own past outputs and the measured inputs; restarted from the
+    /// measured output when it is not finite or 10 times the largest measured one), keeping
+    /// the windows the regressors need.
+    fn push(&mut self, x: f64, y: f64) {
+        self.largest = self.largest.max(y.abs());
+        let ord = self.arx.na.max(self.arx.nb + self.arx.delay);
+        let aux = if self.ys.len() >= ord.max(1) {
+            let k = self.ys.len() - 1;
+            let v: f64 = self
+                .arx
+                .regressors(&self.xs, &self.ya, k)
+                .iter()
+                .zip(self.est.theta())
+                .map(|(r, t)| r * t)
+                .sum();
+            if v.is_finite() && v.abs() <= 10.0 * self.largest.max(1e-9) {
+                v
+            } else {
+                y
+            }
+        } else {
+            y
+        };
+        self.xs.push(x);
+        self.ys.push(y);
+        self.ya.push(aux);
+        while self.xs.len() > self.window() {
+            self.xs.remove(0);
+            self.ys.remove(0);
+            self.ya.remove(0);
+        }
     }
 
     /// The prediction-error variance of ARX θ over the period's rows (NaN: no rows).
@@ -238,23 +451,24 @@ fn names(loop_name: &str) -> Vec<String> {
     n.iter().map(|s| s.to_string()).collect()
 }
 
-/// A loop's continuous parameters from the offline plants.
-fn offline(plants: &Plants, name: &str) -> Result<(Vec<f64>, f64), String> {
+/// A loop's continuous parameters from the offline plants, the scale of its output, and
+/// whether the plant's input is the actuator's command (its lag inside the plant).
+fn offline(plants: &Plants, name: &str) -> Result<(Vec<f64>, f64, bool), String> {
     match name {
         "speed" => plants
             .speed
             .as_ref()
-            .map(|p| (vec![p.k, p.t_s], p.u0))
+            .map(|p| (vec![p.k, p.t_s], p.u0, p.includes_propeller))
             .map_err(|e| e.clone()),
         "pitch" => plants
             .pitch
             .as_ref()
-            .map(|p| (vec![p.k, p.a1, p.a2], 0.1))
+            .map(|p| (vec![p.k, p.a1, p.a2], 0.1, false))
             .map_err(|e| e.clone()),
         "heading" => plants
             .heading
             .as_ref()
-            .map(|p| (vec![p.k, p.t_s], 0.05))
+            .map(|p| (vec![p.k, p.t_s], 0.05, false))
             .map_err(|e| e.clone()),
         _ => Err(format!("no loop named {name}")),
     }
@@ -321,7 +535,6 @@ fn with_plant(plants: &Plants, name: &str, c: &[f64]) -> Plants {
             if let Ok(s) = p.speed.as_mut() {
                 s.k = c[0];
                 s.t_s = c[1];
-                s.includes_propeller = true;
             }
         }
         "pitch" => {
@@ -388,35 +601,47 @@ impl Adapter {
                 .get(name)
                 .filter(|l| l.refused.is_none())
                 .map(|l| l.omega);
-            let built = offline(&tuned.plants, name).and_then(|(c, scale)| {
+            let built = offline(&tuned.plants, name).and_then(|(c, scale, from_command)| {
                 let omega = omega.ok_or_else(|| format!("{name}: no offline design"))?;
                 let (th0, p0) = arx_prior(name, &c, scale);
                 let var = noise
                     .get(name)
                     .copied()
                     .filter(|v| *v > 0.0 && v.is_finite());
-                let p0: Vec<f64> = p0.iter().map(|p| p / var.unwrap_or(1.0)).collect();
+                let var = var.unwrap_or(1.0);
+                let p0: Vec<f64> = p0.iter().map(|p| p / var).collect();
                 let est = RecursiveEstimator::new(&th0, &p0, cfg.lambda, Forgetting::Regularised)
                     .map_err(|e| format!("{name}: {e}"))?;
-                Ok((c, omega, est, p0))
+                Ok((c, omega, est, th0, p0, var, from_command))
             });
             match built {
-                Ok((nominal, omega, est, p0)) => loops.push(LoopAdapter {
-                    name: name.clone(),
-                    arx,
-                    est,
-                    p0,
-                    omega,
-                    nominal,
-                    xs: vec![],
-                    ys: vec![],
-                    block: (0.0, 0.0, 0),
-                    missing: 0,
-                    rows: vec![],
-                    applied_theta: None,
-                    baseline: f64::NAN,
-                    probation: None,
-                }),
+                Ok((nominal, omega, est, theta0, p0, noise_var, from_command)) => {
+                    loops.push(LoopAdapter {
+                        theta0,
+                        p0,
+                        noise_var,
+                        name: name.clone(),
+                        from_command,
+                        instruments: (cfg.estimator == OnlineEstimator::Iv).then(|| Arx {
+                            delay: arx.delay + 1,
+                            ..arx.clone()
+                        }),
+                        arx,
+                        est,
+                        omega,
+                        nominal,
+                        xs: vec![],
+                        ys: vec![],
+                        ya: vec![],
+                        largest: 0.0,
+                        block: (0.0, 0.0, 0),
+                        missing: 0,
+                        rows: vec![],
+                        applied_theta: None,
+                        baseline: f64::NAN,
+                        probation: None,
+                    })
+                }
                 Err(e) => why.push(e),
             }
         }
@@ -473,13 +698,13 @@ impl Adapter {
     /// One loop's decision: probation, then the safeguards in order.
     fn decide(&mut self, i: usize, t_s: f64) -> Decision {
         let name = self.loops[i].name.clone();
-        let info = self.loops[i].information();
+        let info = self.loops[i].relative_std_err();
         let mut d = Decision {
             t_s,
             loop_name: name.clone(),
             outcome: Outcome::Refused,
             reason: String::new(),
-            information: info,
+            relative_std_err: info,
             prediction_error_ratio: f64::NAN,
             parameter_names: names(&name),
             parameters: vec![],
@@ -553,10 +778,11 @@ impl Adapter {
                 l.missing
             ));
         }
-        if !(d.information >= self.cfg.min_information) {
+        if !(d.relative_std_err <= self.cfg.max_relative_std_err) {
             return Err(format!(
-                "no excitation: information {:.3} < {:.1} (persistent-excitation test)",
-                d.information, self.cfg.min_information
+                "no excitation: the estimate is known to ±{:.1} % (> {:.0} %; persistent-excitation test)",
+                100.0 * d.relative_std_err,
+                100.0 * self.cfg.max_relative_std_err
             ));
         }
         let raw = continuous_values(&l.arx, l.est.theta(), H)
@@ -596,9 +822,13 @@ impl Adapter {
                 m.gain_margin_db >= a.min_gain_margin_db
                     && m.phase_margin_deg >= a.min_phase_margin_deg
             };
-            // The depth loop is not adapted: a pitch update may not make its margins worse
-            // when the flown depth gains are already below the spec's on this plant.
-            let flown = (lp != name)
+            // When the flown gains are already below the spec's margins on this plant, a set
+            // that does not make them worse may go: for the depth loop (not adapted) under a
+            // pitch update, and for the loop itself when its rate-limited step heads for a
+            // design that meets them (the vehicle changed; the full step would be too large).
+            let towards_good =
+                lp != name || loop_margins(&plants, lp, &designed).is_ok_and(|d| ok(&d));
+            let flown = towards_good
                 .then(|| loop_margins(&plants, lp, &self.current).ok())
                 .flatten();
             if let Some(f) = flown.filter(|f| !ok(&m) && !ok(f)) {
@@ -671,13 +901,17 @@ pub fn summary(decisions: &[Decision]) -> Vec<String> {
                 .collect::<Vec<_>>()
                 .join(", ");
             let last = of.last().map(|d| d.gains);
-            let info = of.iter().map(|d| d.information).fold(f64::NAN, f64::max);
+            let info = of
+                .iter()
+                .map(|d| d.relative_std_err)
+                .fold(f64::NAN, f64::min);
             format!(
-                "{name}: {} applied, {} refused{}, {} reverted; information up to {info:.3}; gains now {}",
+                "{name}: {} applied, {} refused{}, {} reverted; best known to ±{:.1} %; gains now {}",
                 count(Outcome::Applied),
                 count(Outcome::Refused),
                 if why.is_empty() { String::new() } else { format!(" ({why})") },
                 count(Outcome::Reverted),
+                100.0 * info,
                 last.map(|g| format!("kp {:.4}, ki {:.4}, kd {:.4}", g.kp, g.ki, g.kd))
                     .unwrap_or_default()
             )

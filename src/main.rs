@@ -112,6 +112,10 @@ enum Command {
         /// Turn on the plan's small setpoint dither (its [dither] amplitudes, or the defaults)
         #[arg(long)]
         dither: bool,
+        /// The adaptive controller's settings (TOML: period_s, lambda, max_relative_std_err,
+        /// bound_fraction, max_gain_change, revert_ratio, loops, estimator = "iv" | "rls")
+        #[arg(long, value_name = "FILE", requires = "adaptive")]
+        adaptive_config: Option<PathBuf>,
     },
     /// Cut a log into maneuvers (from its annotations, or detected from the data)
     Segment {
@@ -408,6 +412,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             force,
             adaptive,
             dither,
+            adaptive_config,
         } => {
             let opts = RecordOptions {
                 output,
@@ -419,6 +424,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 force,
                 adaptive,
                 dither,
+                adaptive_config,
             };
             cmd_record(&opts)
         }

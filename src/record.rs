@@ -32,6 +32,8 @@ pub struct RecordOptions {
     pub adaptive: Option<PathBuf>,
     /// Turn on the plan's dither (its `[dither]`, or the default amplitudes).
     pub dither: bool,
+    /// The adapter's settings (TOML of [`AdaptiveConfig`]); default: its defaults.
+    pub adaptive_config: Option<PathBuf>,
 }
 
 impl Default for RecordOptions {
@@ -46,6 +48,7 @@ impl Default for RecordOptions {
             force: false,
             adaptive: None,
             dither: false,
+            adaptive_config: None,
         }
     }
 }
@@ -71,7 +74,16 @@ pub fn prepare(opts: &RecordOptions) -> anyhow::Result<(SimConfig, Scenario)> {
     let (_, noise) = NoiseConfig::resolve(&opts.noise)?;
     let gains = gains_for(opts.gains.as_deref(), &scenario)?;
     let adaptive = match &opts.adaptive {
-        Some(models) => Some(adapter_for(models, &gains)?),
+        Some(models) => {
+            let cfg = match &opts.adaptive_config {
+                Some(p) => AdaptiveConfig::load(p)?,
+                None => AdaptiveConfig::default(),
+            };
+            Some(adapter_for(models, &gains, cfg)?)
+        }
+        None if opts.adaptive_config.is_some() => {
+            anyhow::bail!("--adaptive-config needs --adaptive MODELS")
+        }
         None => None,
     };
     let changes = scenario
@@ -99,7 +111,7 @@ pub fn prepare(opts: &RecordOptions) -> anyhow::Result<(SimConfig, Scenario)> {
 
 /// The adaptive controller over the offline models in `path`, flying `gains` first: the
 /// offline design (the default spec) gives each loop's plant, bounds and ω.
-fn adapter_for(path: &Path, gains: &GainSet) -> anyhow::Result<Adapter> {
+fn adapter_for(path: &Path, gains: &GainSet, cfg: AdaptiveConfig) -> anyhow::Result<Adapter> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("reading the models file {}", path.display()))?;
     let models: Models = serde_json::from_str(&text)
@@ -114,7 +126,7 @@ fn adapter_for(path: &Path, gains: &GainSet) -> anyhow::Result<Adapter> {
             Some((l.to_string(), m.chosen_result()?.sigma2))
         })
         .collect();
-    let a = Adapter::new(AdaptiveConfig::default(), &tuned, gains, &noise);
+    let a = Adapter::new(cfg, &tuned, gains, &noise);
     if let Some(why) = a.disabled() {
         eprintln!("note: {why}");
     }

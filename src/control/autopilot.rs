@@ -541,6 +541,8 @@ pub struct References {
     pub psi: f64,
     /// A pitch reference that replaces the depth loop's (the inner loop tested alone).
     pub theta: Option<f64>,
+    /// Added to the depth loop's pitch reference, rad (a dither on the inner loop).
+    pub theta_offset: f64,
 }
 
 /// One step of the autopilot: the command and how it came about.
@@ -622,7 +624,7 @@ impl Autopilot {
         let n = held_rpm.unwrap_or(common);
         let theta_ref = match r.theta {
             Some(t) => t,
-            None => self.depth.pitch_reference(r.z, fb, dt),
+            None => self.depth.pitch_reference(r.z, fb, dt) + r.theta_offset,
         };
         let elevator_rad = self.depth.elevator(theta_ref, fb, dt);
         let a = self.heading.allocated(r.psi, fb, n, self.rpm_limits, dt);

@@ -114,12 +114,11 @@ pub fn t63_second_order(sum: f64, prod: f64) -> Option<f64> {
     Some(0.5 * (lo + hi))
 }
 
-/// Derived continuous parameters with standard errors by first-order propagation of the
-/// parameter covariance Σ: var(g) = ∇gᵀ Σ ∇g, the gradient by central differences.
-pub fn arx_derived(arx: &Arx, th: &[f64], cov: &[f64], h: f64) -> Vec<Param> {
-    let Some(v) = continuous_values(arx, th, h) else {
-        return vec![];
-    };
+/// The continuous parameters of `continuous_values` and their gradients with respect to the
+/// ARX θ (one row per continuous parameter), by central differences; None where θ has no
+/// continuous counterpart.
+pub fn continuous_gradient(arx: &Arx, th: &[f64], h: f64) -> Option<(Vec<f64>, Vec<Vec<f64>>)> {
+    let v = continuous_values(arx, th, h)?;
     let p = th.len();
     let mut grad = vec![vec![0.0; p]; v.len()];
     for j in 0..p {
@@ -136,6 +135,16 @@ pub fn arx_derived(arx: &Arx, th: &[f64], cov: &[f64], h: f64) -> Vec<Param> {
             }
         }
     }
+    Some((v, grad))
+}
+
+/// Derived continuous parameters with standard errors by first-order propagation of the
+/// parameter covariance Σ: var(g) = ∇gᵀ Σ ∇g, the gradient by central differences.
+pub fn arx_derived(arx: &Arx, th: &[f64], cov: &[f64], h: f64) -> Vec<Param> {
+    let Some((v, grad)) = continuous_gradient(arx, th, h) else {
+        return vec![];
+    };
+    let p = th.len();
     let se: Vec<f64> = grad
         .iter()
         .map(|g| {

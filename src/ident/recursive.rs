@@ -10,7 +10,10 @@
 //!   (covariance wind-up) and the next sample of data throws the estimate about;
 //! - regularised: P⁻¹ ← λP⁻¹ + (1 − λ)P0⁻¹ + ζφᵀ, forgetting towards the prior information
 //!   instead of towards nothing (the regularised forgetting of Ljung & Gunnarsson 1990): with no
-//!   excitation P relaxes to P0 and stays there, and (for RLS) P ≤ P0 always.
+//!   excitation P relaxes to P0 and stays there, and (for RLS) P ≤ P0 always. The estimate is
+//!   forgotten towards the prior's θ0 alike (the information vector P⁻¹θ ← λP⁻¹θ + (1 − λ)P0⁻¹θ0,
+//!   stabilised forgetting, Kulhavý & Zarrop 1993): in a direction the data stop exciting it
+//!   returns to θ0 instead of wandering with the noise.
 //!
 //! With λ = 1 both are the seed's Algorithm 1 and, with a vague prior, end where the batch
 //! estimate is.
@@ -63,8 +66,10 @@ pub struct RecursiveEstimator {
     theta: Vec<f64>,
     /// P, p×p row-major: for RLS (Σλ^{t−k}φφᵀ + prior)⁻¹, for RIV (Σλ^{t−k}ζφᵀ + prior)⁻¹.
     p: Vec<f64>,
-    /// The prior covariance's diagonal (P0), also the bound of the regularised forgetting.
+    /// The prior covariance's diagonal (P0) and mean (θ0), what regularised forgetting forgets
+    /// towards.
     p0: Vec<f64>,
+    theta0: Vec<f64>,
     lambda: f64,
     forgetting: Forgetting,
     /// Forgetting-weighted sums Σλ^{t−k}(·) of y², φy, φφᵀ and ζζᵀ: the residual variance at the
@@ -113,6 +118,7 @@ impl RecursiveEstimator {
             theta: theta0.to_vec(),
             p,
             p0: p0_diag.to_vec(),
+            theta0: theta0.to_vec(),
             lambda,
             forgetting,
             syy: 0.0,
@@ -159,7 +165,8 @@ impl RecursiveEstimator {
     }
 
     /// The time update: P ← P/λ (exponential), or P ← (λP⁻¹ + (1 − λ)P0⁻¹)⁻¹ (regularised), the
-    /// latter as p Sherman–Morrison steps of the diagonal prior information.
+    /// latter as p Sherman–Morrison steps of the diagonal prior information, and then
+    /// θ ← θ + (1 − λ)·P·P0⁻¹(θ0 − θ) (the information vector forgotten alike).
     fn forget(&mut self) {
         let (n, l) = (self.len(), self.lambda);
         if l >= 1.0 {
@@ -179,6 +186,12 @@ impl RecursiveEstimator {
                         self.p[a * n + b] -= c * col[a] * row[b] / d;
                     }
                 }
+            }
+            let pull: Vec<f64> = (0..n)
+                .map(|j| (1.0 - l) * (self.theta0[j] - self.theta[j]) / self.p0[j])
+                .collect();
+            for a in 0..n {
+                self.theta[a] += (0..n).map(|b| self.p[a * n + b] * pull[b]).sum::<f64>();
             }
         }
     }
@@ -315,6 +328,18 @@ impl RecursiveEstimator {
                 }
             })
             .collect()
+    }
+
+    /// The forgetting-weighted information of the regressors, Σλ^{t−k}φφᵀ (p×p row-major): what
+    /// RLS weighs against the prior, whichever estimator runs.
+    pub fn information_matrix(&self) -> &[f64] {
+        &self.rphi
+    }
+
+    /// The forgetting-weighted information of the instruments, Σλ^{t−k}ζζᵀ (p×p row-major; the
+    /// regressors' for RLS).
+    pub fn instrument_information(&self) -> &[f64] {
+        &self.rzeta
     }
 
     /// Persistent-excitation measure: the smallest eigenvalue of the forgetting-weighted
@@ -726,7 +751,10 @@ mod tests {
         // 500 well-excited samples, then 5000 with a constant regressor (excited in one
         // direction only, as a vehicle holding a steady speed) and 5000 with none. Exponential
         // forgetting (λ = 0.99) winds P up by λ^{-5000} ≈ 1e21 in the unexcited directions;
-        // the regularised one keeps tr P at most tr P0, and the estimate where it was.
+        // the regularised one keeps tr P at most tr P0. Its estimate is held by the data where
+        // they excite (θ0 = 0.7 through the constant phase, to the prior's weight 1e-3 of the
+        // data's) and returns to the prior's θ0 = (0, 0) where they do not, as (1 − λ)^t
+        // (θ1 through the constant phase, both once the data stop), instead of wandering.
         let truth = [0.7, -1.3];
         let (phi, y) = random_regression(500, &truth, 5);
         let p0 = [10.0, 10.0];
@@ -736,20 +764,31 @@ mod tests {
             RecursiveEstimator::new(&[0.0; 2], &p0, 0.99, Forgetting::Regularised).unwrap();
         let bound: f64 = p0.iter().sum();
         let mut worst = 0.0f64;
-        let mut feed = |phi: &[f64], y: f64| {
+        let feed = |exp: &mut RecursiveEstimator,
+                    reg: &mut RecursiveEstimator,
+                    worst: &mut f64,
+                    phi: &[f64],
+                    y: f64| {
             exp.update(phi, y);
             reg.update(phi, y);
-            worst = worst.max(reg.trace_p());
+            *worst = worst.max(reg.trace_p());
         };
         for (r, v) in phi.iter().zip(&y) {
-            feed(r, *v);
+            feed(&mut exp, &mut reg, &mut worst, r, *v);
         }
         let constant = [1.0, 0.0];
         for _ in 0..5000 {
-            feed(&constant, dot(&constant, &truth));
+            feed(
+                &mut exp,
+                &mut reg,
+                &mut worst,
+                &constant,
+                dot(&constant, &truth),
+            );
         }
+        let held = reg.theta().to_vec();
         for _ in 0..5000 {
-            feed(&[0.0, 0.0], 0.0);
+            feed(&mut exp, &mut reg, &mut worst, &[0.0, 0.0], 0.0);
         }
         assert!(
             worst <= bound * (1.0 + 1e-9),
@@ -760,8 +799,10 @@ mod tests {
             "exponential tr P only {}",
             exp.trace_p()
         );
+        assert!((held[0] - truth[0]).abs() < 2e-3, "{held:?}");
+        assert!(held[1].abs() < 1e-9, "{held:?}");
         assert!(
-            (reg.theta()[1] - truth[1]).abs() < 0.05,
+            reg.theta().iter().all(|v| v.abs() < 1e-9),
             "{:?}",
             reg.theta()
         );

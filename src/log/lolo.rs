@@ -402,7 +402,7 @@ impl LogWriter {
         w.u8(d.outcome as u8);
         w.string(d.outcome.as_str());
         w.string(&d.reason);
-        w.f64(d.information);
+        w.f64(d.relative_std_err);
         w.f64(d.prediction_error_ratio);
         w.sequence_len(d.parameter_names.len());
         for n in &d.parameter_names {

@@ -792,10 +792,10 @@ pub fn write_adaptive(
         for (n, v) in d.parameter_names.iter().zip(&d.parameters) {
             rec.log(format!("{base}/estimate/{n}"), &rerun::Scalars::new([*v]))?;
         }
-        if d.information.is_finite() {
+        if d.relative_std_err.is_finite() {
             rec.log(
-                format!("{base}/excitation"),
-                &rerun::Scalars::new([d.information]),
+                format!("{base}/excitation/relative_std_err_pct"),
+                &rerun::Scalars::new([100.0 * d.relative_std_err]),
             )?;
         }
         let code = match d.outcome {

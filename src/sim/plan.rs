@@ -106,7 +106,7 @@ pub struct Plan {
     pub dither: Option<Dither>,
 }
 
-/// Square waves on the depth and heading references and the held RPM (each its own period so
+/// Square waves on the depth, pitch and heading references and the held RPM (each its own period so
 /// that they do not line up), bounded by their amplitudes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -118,7 +118,10 @@ pub struct Dither {
     pub heading_deg: f64,
     /// Held propeller speed ± this, RPM.
     pub rpm: f64,
-    /// The depth wave's period, s; heading 1.3×, RPM 0.7× this.
+    /// The depth loop's pitch reference ± this, deg (the inner loop's own excitation: a depth
+    /// wave slow enough for the depth loop moves the pitch too little to identify it).
+    pub pitch_deg: f64,
+    /// The depth wave's period, s; heading 1.3×, RPM 0.7×, pitch 0.4× this.
     pub period_s: f64,
 }
 
@@ -129,6 +132,7 @@ impl Default for Dither {
             depth_m: 0.5,
             heading_deg: 3.0,
             rpm: 40.0,
+            pitch_deg: 1.0,
             period_s: 30.0,
         }
     }
@@ -140,6 +144,7 @@ pub struct DitherValue {
     pub depth_m: f64,
     pub heading_rad: f64,
     pub rpm: f64,
+    pub pitch_rad: f64,
 }
 
 impl Dither {
@@ -156,6 +161,7 @@ impl Dither {
             depth_m: self.depth_m * sq(self.period_s),
             heading_rad: self.heading_deg.to_radians() * sq(1.3 * self.period_s),
             rpm: self.rpm * sq(0.7 * self.period_s),
+            pitch_rad: self.pitch_deg.to_radians() * sq(0.4 * self.period_s),
         }
     }
 }

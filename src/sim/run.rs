@@ -150,6 +150,8 @@ pub fn run(
     let mut step: u64 = 0;
     let t_ns = |step: u64| cfg.start_time_ns + (step as f64 * h * 1e9).round() as u64;
     let mut nav = sensors.navigation(&x);
+    // The actuator drivers' last report (the adapter's measured inputs).
+    let mut actuators: Option<ActuatorFeedback> = None;
     let mut cmd = Command {
         n1_rpm: plan.initial.rpm,
         n2_rpm: plan.initial.rpm,
@@ -221,6 +223,7 @@ pub fn run(
             if step % n_fb == 0 {
                 let fb = sensors.actuators(&x);
                 sink.record(t, Event::Feedback(&fb))?;
+                actuators = Some(fb);
             }
             if step % n_ctrl == 0 {
                 if stop.load(Ordering::Relaxed) {
@@ -313,6 +316,7 @@ pub fn run(
                     z: depth_ref + d.depth_m,
                     psi: heading_ref + d.heading_rad,
                     theta: None,
+                    theta_offset: d.pitch_rad,
                 };
                 let mut c = autopilot
                     .update(&refs, &fb, Some(held_rpm + d.rpm), dt_ctrl)
@@ -362,13 +366,16 @@ pub fn run(
                 cmd = c;
                 sink.record(t, Event::Command(&cmd))?;
                 if let Some(a) = adapter.as_mut() {
+                    let act =
+                        |f: fn(&ActuatorFeedback) -> f64| actuators.as_ref().map_or(f64::NAN, f);
                     let sample = Sample {
                         u: fb.u,
                         theta: fb.theta,
                         r: fb.r,
                         rpm_cmd: 0.5 * (cmd.n1_rpm + cmd.n2_rpm),
-                        elevator_cmd: cmd.elevator_rad,
-                        rudder_cmd: cmd.rudder_rad,
+                        rpm: act(|a| 0.5 * f64::from(a.n1_rpm + a.n2_rpm)),
+                        elevator: act(|a| a.elevator_rad),
+                        rudder: act(|a| a.rudder_rad),
                     };
                     let (decisions, new) = a.step(t_s + dt_ctrl, &sample);
                     for dec in &decisions {

@@ -251,6 +251,7 @@ pub fn run_step(
             z: z_ref,
             psi: psi_ref,
             theta: (test.lp == Loop::Pitch).then_some(theta_ref),
+            theta_offset: 0.0,
         };
         let a = autopilot.update(&refs, &fb, None, dt);
         let cmd = a.command;

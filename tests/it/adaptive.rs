@@ -212,7 +212,7 @@ fn an_excited_run_applies_checked_rate_limited_updates() {
             d.gain_margin_db >= 6.0 && d.phase_margin_deg >= 45.0,
             "{d:?}"
         );
-        assert!(d.information >= 50.0, "{d:?}");
+        assert!(d.relative_std_err <= 0.1, "{d:?}");
     }
     // Consecutive gains of a loop differ by at most the rate limit.
     for name in ["speed", "pitch", "heading"] {
@@ -304,4 +304,172 @@ fn a_failed_sensor_leaves_its_loop_on_the_fixed_gains_and_says_so() {
         "{:?}",
         lolo_id::adaptive::summary(&s.run.decisions)
     );
+}
+
+/// The hour of transect with the dither on, flown adaptively with the settings in `config`
+/// (TOML, empty for the defaults) and the sensor noise `noise`.
+fn dithered_transect(name: &str, noise: &str, config: &str) -> RecordSummary {
+    let dir = tmp(&format!("adaptive-dither-{name}"));
+    let cfg = dir.join("adaptive.toml");
+    std::fs::write(&cfg, config).unwrap();
+    let opts = RecordOptions {
+        output: dir.join("transect.mcap"),
+        plan: "transect".into(),
+        noise: noise.into(),
+        dither: true,
+        force: true,
+        adaptive: Some(nominal_models()),
+        adaptive_config: Some(cfg),
+        ..RecordOptions::default()
+    };
+    record(&opts, &AtomicBool::new(false), |_| {}).unwrap()
+}
+
+/// The closed-loop bias: on the unchanged vehicle the adapted gains should be where the same
+/// adapter puts them without sensor noise. Recursive least squares on closed-loop data with
+/// noisy outputs in the regressors is biased (the controller feeds the noise back into the
+/// inputs): its speed and heading gains end 20 % or more away. The recursive IV (instruments
+/// from the auxiliary model, `na` samples back) ends within 6 %.
+#[test]
+fn closed_loop_iv_is_not_biased_by_the_sensor_noise_where_rls_is() {
+    let clean = dithered_transect("clean", "none", "");
+    let iv = dithered_transect("iv", "default", "estimator = \"iv\"\n");
+    let rls = dithered_transect("rls", "default", "estimator = \"rls\"\n");
+    let end = |s: &RecordSummary| s.run.final_gains.clone().unwrap();
+    let (c, i, r) = (end(&clean), end(&iv), end(&rls));
+    for (name, gc, gi, gr) in [
+        ("speed", &c.speed, &i.speed, &r.speed),
+        ("heading", &c.heading, &i.heading, &r.heading),
+    ] {
+        let (di, dr) = (relative_change(gc, gi), relative_change(gc, gr));
+        println!(
+            "{name}: noise-free {gc:?}\n  IV {:.1} % away, RLS {:.1} % away",
+            100.0 * di,
+            100.0 * dr
+        );
+        assert!(
+            di < 0.06,
+            "{name}: IV {:.1} % from the noise-free gains",
+            100.0 * di
+        );
+        assert!(dr > 0.2, "{name}: RLS only {:.1} % away", 100.0 * dr);
+    }
+}
+
+/// What the speed loop adapts to is physics, not drift: the transect flies at 750 RPM, faster
+/// than the autotune log's operating point, and the adapted time constant is the offline
+/// surge model's linearised at the transect's mean speed, T = −1/(θ1 + 2θ2u) (within 10 %).
+#[test]
+fn the_speed_loop_adapts_to_the_surge_model_at_the_transect_speed() {
+    let s = dithered_transect("speed", "default", "");
+    let models: lolo_id::ident::models::Models =
+        serde_json::from_slice(&std::fs::read(nominal_models()).unwrap()).unwrap();
+    let surge = models.get("surge").unwrap().chosen_result().unwrap();
+    let th = |n: &str| surge.params.iter().find(|p| p.name == n).unwrap().value;
+    // The steady speed at 750 RPM: θ1u + θ2u² + θ3n² = 0.
+    let (t1, t2, t3, n) = (th("th1"), th("th2"), th("th3"), 750.0f64);
+    let u = (-t1 - (t1 * t1 - 4.0 * t2 * t3 * n * n).sqrt()) / (2.0 * t2);
+    let expected = -1.0 / (t1 + 2.0 * t2 * u);
+    let last = s
+        .run
+        .decisions
+        .iter()
+        .rev()
+        .find(|d| d.loop_name == "speed" && d.outcome == Outcome::Applied)
+        .expect("a speed update");
+    let t = last.parameters[1];
+    println!("speed at 750 RPM {u:.3} m/s: T adapted {t:.3} s, surge model {expected:.3} s");
+    assert!(
+        (t / expected - 1.0).abs() < 0.1,
+        "T {t:.3} s vs {expected:.3} s"
+    );
+}
+
+/// The revert: the rudders lose 90 % of their lift at 300 s, right after an update; with the
+/// revert threshold at 2× the prediction error of the model the flown set was designed on
+/// grows past it, the last good set is restored (and said so), and adaptation goes on.
+#[test]
+fn a_model_that_stops_predicting_reverts_to_the_last_good_gains() {
+    let dir = tmp("adaptive-revert");
+    let scenario = dir.join("rudder-lost.toml");
+    std::fs::write(
+        &scenario,
+        "name = \"rudder-lost\"\ndescription = \"The rudders lose 90 % of their lift at 300 s.\"\n[[changes]]\nat_s = 300.0\nrudder_lift_scale = 0.1\n",
+    )
+    .unwrap();
+    let cfg = dir.join("adaptive.toml");
+    std::fs::write(&cfg, "revert_ratio = 2.0\n").unwrap();
+    let opts = RecordOptions {
+        output: dir.join("lost.mcap"),
+        scenario: scenario.to_str().unwrap().into(),
+        plan: "transect".into(),
+        dither: true,
+        force: true,
+        adaptive: Some(nominal_models()),
+        adaptive_config: Some(cfg),
+        ..RecordOptions::default()
+    };
+    let s = record(&opts, &AtomicBool::new(false), |_| {}).unwrap();
+    let heading: Vec<_> = s
+        .run
+        .decisions
+        .iter()
+        .filter(|d| d.loop_name == "heading")
+        .collect();
+    let i = heading
+        .iter()
+        .position(|d| d.outcome == Outcome::Reverted)
+        .unwrap_or_else(|| {
+            panic!(
+                "no revert: {:?}",
+                lolo_id::adaptive::summary(&s.run.decisions)
+            )
+        });
+    let d = heading[i];
+    assert!(d.t_s > 300.0, "{d:?}");
+    assert!(d.prediction_error_ratio > 2.0, "{d:?}");
+    assert!(
+        d.reason.contains("last good gains restored"),
+        "{}",
+        d.reason
+    );
+    // Restored: the gains flown before the update on probation.
+    assert_eq!(heading[i - 1].outcome, Outcome::Applied);
+    assert_eq!(d.gains, heading[i - 2].gains);
+    assert!(
+        heading[i + 1..]
+            .iter()
+            .any(|d| d.outcome == Outcome::Applied),
+        "adaptation goes on after the revert"
+    );
+}
+
+#[test]
+fn record_refuses_adaptive_settings_it_cannot_run_with() {
+    let dir = tmp("adaptive-badcfg");
+    let models = nominal_models();
+    for (text, says) in [
+        ("revert_ratio = 0.5\n", "revert_ratio must be > 1"),
+        ("lambda = 1.5\n", "lambda must be in (0, 1]"),
+        ("loops = [\"roll\"]\n", "no loop named roll"),
+        ("estimator = \"lms\"\n", "not valid"),
+        ("perod_s = 10\n", "not valid"),
+    ] {
+        let cfg = dir.join("adaptive.toml");
+        std::fs::write(&cfg, text).unwrap();
+        let (ok, _, err) = run(&[
+            "record",
+            "--plan",
+            "quick",
+            "--adaptive",
+            models.to_str().unwrap(),
+            "--adaptive-config",
+            cfg.to_str().unwrap(),
+            "-o",
+            dir.join("x.mcap").to_str().unwrap(),
+            "--force",
+        ]);
+        assert!(!ok, "{text}");
+        assert!(err.contains(says), "{text}: {err}");
+    }
 }

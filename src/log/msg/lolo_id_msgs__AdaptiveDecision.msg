@@ -8,8 +8,9 @@ string loop_name
 uint8 outcome
 string outcome_name
 string reason
-# Persistent-excitation measure: min over the dynamic parameters of P0_jj/P_jj - 1.
-float64 information
+# Persistent-excitation measure: the largest relative standard error (1 sigma) of the
+# continuous estimates the redesign uses (updates need it below max_relative_std_err).
+float64 relative_std_err
 # Prediction-error variance of the last update's model over its value at the update (NaN: none).
 float64 prediction_error_ratio
 # Continuous estimates (projected): speed/heading K, T (s); pitch K, a1 (s), a2 (s^2).
