@@ -244,7 +244,8 @@ struct LoopAdapter {
     /// The largest |output| measured so far (the auxiliary model's divergence bound).
     largest: f64,
     block: (f64, f64, usize),
-    missing: usize,
+    /// Control samples of the period without the input / the output measured.
+    missing: (usize, usize),
     /// The period's regression rows (φ, y), for the prediction errors.
     rows: Vec<(Vec<f64>, f64)>,
     /// The model the flown gains were designed on (ARX θ).
@@ -328,11 +329,22 @@ impl LoopAdapter {
         }
     }
 
+    /// What `signals` reads, for the decisions.
+    fn signal_names(&self) -> (&'static str, &'static str) {
+        match self.name.as_str() {
+            "speed" if self.from_command => ("propeller command", "body velocity (DVL)"),
+            "speed" => ("propeller speed feedback", "body velocity (DVL)"),
+            "pitch" => ("elevator angle feedback", "pitch angle"),
+            _ => ("rudder angle feedback", "yaw rate (gyro)"),
+        }
+    }
+
     /// Accumulates a control-rate sample; every DECIMATE-th one makes a 5 Hz row.
     fn observe(&mut self, s: &Sample) {
         let (x, y) = self.signals(s);
         if !(x.is_finite() && y.is_finite()) {
-            self.missing += 1;
+            self.missing.0 += usize::from(!x.is_finite());
+            self.missing.1 += usize::from(!y.is_finite());
             return;
         }
         self.block.0 += x;
@@ -635,7 +647,7 @@ impl Adapter {
                         ya: vec![],
                         largest: 0.0,
                         block: (0.0, 0.0, 0),
-                        missing: 0,
+                        missing: (0, 0),
                         rows: vec![],
                         applied_theta: None,
                         baseline: f64::NAN,
@@ -690,7 +702,7 @@ impl Adapter {
             decisions.push(d);
             let l = &mut self.loops[i];
             l.rows.clear();
-            l.missing = 0;
+            l.missing = (0, 0);
         }
         (decisions, changed.then(|| self.current.clone()))
     }
@@ -772,10 +784,16 @@ impl Adapter {
                 "{name} runs the feedback-linearised law: not adapted"
             ));
         }
-        if l.missing > 0 && l.rows.is_empty() {
+        if l.missing != (0, 0) && l.rows.is_empty() {
+            let (input, output) = l.signal_names();
+            let what: Vec<String> = [(l.missing.0, input), (l.missing.1, output)]
+                .iter()
+                .filter(|(n, _)| *n > 0)
+                .map(|(n, s)| format!("{s} ({n} samples)"))
+                .collect();
             return Err(format!(
-                "signals missing: the {name} loop's measurements are not finite ({} samples): its fixed gains are flown",
-                l.missing
+                "signals missing: the {name} loop has no {} in this period: its fixed gains are flown",
+                what.join(" and no ")
             ));
         }
         if !(d.relative_std_err <= self.cfg.max_relative_std_err) {

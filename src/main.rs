@@ -36,6 +36,11 @@ struct RecursiveArgs {
         requires = "recursive"
     )]
     forgetting_kind: ForgettingArg,
+    /// Passes over the data (RIV): 1 is causal, as an online estimator runs; 2 (the default)
+    /// replays the data with the first pass's final model driving the instruments, the batch
+    /// IV's own, and prints where the causal pass ended beside it
+    #[arg(long, default_value_t = 2, requires = "recursive")]
+    passes: usize,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -63,6 +68,7 @@ impl RecursiveArgs {
                 ForgettingArg::Regularised => recursive::Forgetting::Regularised,
                 ForgettingArg::Exponential => recursive::Forgetting::Exponential,
             },
+            passes: self.passes,
             ..Default::default()
         })
     }
@@ -476,10 +482,15 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     println!();
                     print!("{}", tables::recursive_table(&ts));
                     println!(
-                        "recursive {} (λ = {}, {} forgetting) over {} models in {:.2} s: {}",
+                        "recursive {} (λ = {}, {} forgetting{}) over {} models in {:.2} s: {}",
                         o.method.as_str(),
                         o.lambda,
                         o.forgetting.as_str(),
+                        if o.method == recursive::Method::Iv && o.passes == 2 {
+                            ", 2 passes: the second with the first's final model as the instruments' (causal = the first, online-like pass)"
+                        } else {
+                            ", 1 causal pass"
+                        },
                         ts.len(),
                         t.elapsed().as_secs_f64(),
                         dir.display()

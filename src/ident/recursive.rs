@@ -39,6 +39,8 @@ pub enum RecursiveError {
     Prior(usize),
     #[error("no regression rows to run over")]
     NoRows,
+    #[error("the recursive estimators make 1 or 2 passes over the data, not {0}")]
+    Passes(usize),
 }
 
 /// How the estimator forgets old data (see the module's documentation).
@@ -410,6 +412,13 @@ pub struct RecursiveOptions {
     /// The RIV's first rows, this many per parameter, are RLS steps (ζ = φ) while the RLS that
     /// drives the auxiliary model settles (Söderström & Stoica 1989 §9: start RIV from RLS).
     pub warmup_rows_per_param: usize,
+    /// Passes over the data (RIV; 1 or 2). The first is causal, as online: the auxiliary
+    /// model runs on the RLS estimate of the moment, so early instruments come from a model
+    /// that has not yet seen the later maneuvers. Offline a second pass replays the data with
+    /// the instruments of the first pass's final RLS model — the batch IV's own instruments
+    /// (Ljung & Söderström 1983 §7: off-line use of recursive algorithms, several passes) —
+    /// and ends at the batch IV; the first pass's end is reported beside it.
+    pub passes: usize,
 }
 
 impl RecursiveOptions {
@@ -420,6 +429,9 @@ impl RecursiveOptions {
         }
         if !(self.prior_scale.is_finite() && self.prior_scale > 0.0) {
             return Err(RecursiveError::Prior(0));
+        }
+        if !(1..=2).contains(&self.passes) {
+            return Err(RecursiveError::Passes(self.passes));
         }
         Ok(())
     }
@@ -433,6 +445,7 @@ impl Default for RecursiveOptions {
             forgetting: Forgetting::Regularised,
             prior_scale: 1e8,
             warmup_rows_per_param: 10,
+            passes: 2,
         }
     }
 }
@@ -461,6 +474,12 @@ pub struct TrajectoryParam {
     pub final_std_err: f64,
     /// |final − batch|/σ_batch.
     pub off_by_batch_sigmas: Option<f64>,
+    /// With two passes: where the first, causal pass ended (as an online estimator would),
+    /// and |that − batch|/σ_batch.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub causal: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub causal_off_by_batch_sigmas: Option<f64>,
 }
 
 /// A model's recursive estimate over its data, row by row.
@@ -529,13 +548,44 @@ fn prior(st: &dyn Structure, pieces: &[Piece], scale: f64) -> Vec<f64> {
 
 /// Runs the recursive estimators over a structure's regression rows, piece after piece (the
 /// estimate carries over from one maneuver to the next; the auxiliary model restarts from each
-/// piece's measured initial state). `t0_s` gives the time of a piece's first sample.
+/// piece's measured initial state), in `opts.passes` passes (RIV: see
+/// [`RecursiveOptions::passes`]). `t0_s` gives the time of a piece's first sample. Returns the
+/// last pass's rows and estimator, and the first pass's estimator when there were two.
 pub fn run_structure(
     st: &dyn Structure,
     pieces: &[Piece],
     t0_s: &dyn Fn(&Piece) -> f64,
     opts: &RecursiveOptions,
-) -> Result<(Vec<TrajectoryRow>, RecursiveEstimator), RecursiveError> {
+) -> Result<
+    (
+        Vec<TrajectoryRow>,
+        RecursiveEstimator,
+        Option<RecursiveEstimator>,
+    ),
+    RecursiveError,
+> {
+    let (rows, first) = one_pass(st, pieces, t0_s, opts, None)?;
+    let pick = |p: Pair| match opts.method {
+        Method::Rls => p.rls,
+        Method::Iv => p.riv,
+    };
+    if opts.method == Method::Rls || opts.passes < 2 {
+        return Ok((rows, pick(first), None));
+    }
+    let aux = first.rls.theta().to_vec();
+    let (rows, second) = one_pass(st, pieces, t0_s, opts, Some(&aux))?;
+    Ok((rows, pick(second), Some(pick(first))))
+}
+
+/// One pass of the RLS and RIV over the rows; the auxiliary model runs on `aux`, or on the
+/// RLS estimate of the moment.
+fn one_pass(
+    st: &dyn Structure,
+    pieces: &[Piece],
+    t0_s: &dyn Fn(&Piece) -> f64,
+    opts: &RecursiveOptions,
+    aux_theta: Option<&[f64]>,
+) -> Result<(Vec<TrajectoryRow>, Pair), RecursiveError> {
     let np = st.params().len();
     let p0 = prior(st, pieces, opts.prior_scale);
     let theta0 = vec![0.0; np];
@@ -550,7 +600,7 @@ pub fn run_structure(
         let t0 = t0_s(p);
         st.walk_instrumented(p, &mut |t, phi, zeta, y, aux| {
             pair.update(phi, zeta, y);
-            aux.copy_from_slice(pair.rls.theta());
+            aux.copy_from_slice(aux_theta.unwrap_or(pair.rls.theta()));
             let e = match opts.method {
                 Method::Rls => &pair.rls,
                 Method::Iv => &pair.riv,
@@ -567,13 +617,7 @@ pub fn run_structure(
     if rows.is_empty() {
         return Err(RecursiveError::NoRows);
     }
-    Ok((
-        rows,
-        match opts.method {
-            Method::Rls => pair.rls,
-            Method::Iv => pair.riv,
-        },
-    ))
+    Ok((rows, pair))
 }
 
 /// The recursive estimate of every model `estimate` fitted, over the same rows (in parallel
@@ -592,7 +636,8 @@ pub fn recursive_estimates(
         .filter_map(|me| {
             let fitted = me.fitted.as_ref()?;
             let st = fitted.structure.as_ref();
-            let (rows, last) = run_structure(st, &fitted.pieces, &|p| ds.t(p.start), opts).ok()?;
+            let (rows, last, first) =
+                run_structure(st, &fitted.pieces, &|p| ds.t(p.start), opts).ok()?;
             let batch = me.result(opts.method.batch());
             let sigma = last.sigma();
             let params = st
@@ -612,6 +657,10 @@ pub fn recursive_estimates(
                         off_by_batch_sigmas: bv
                             .zip(bs)
                             .map(|(v, s)| (last.theta()[j] - v).abs() / s),
+                        causal: first.as_ref().map(|f| f.theta()[j]),
+                        causal_off_by_batch_sigmas: first
+                            .as_ref()
+                            .and_then(|f| bv.zip(bs).map(|(v, s)| (f.theta()[j] - v).abs() / s)),
                     }
                 })
                 .collect();

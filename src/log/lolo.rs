@@ -236,6 +236,7 @@ impl LogWriter {
         let mut schema_ids: BTreeMap<&str, u16> = BTreeMap::new();
         let mut channels = Vec::with_capacity(TOPICS.len());
         let mut present = topics_for(params);
+        present.retain(|(t, _)| !noise.absent.iter().any(|a| a.topics().contains(t)));
         if adaptive {
             present.push(ADAPTIVE_TOPIC);
         }

@@ -531,16 +531,17 @@ pub fn recursive_csv(t: &crate::ident::recursive::Trajectory) -> Result<Vec<u8>,
     w.into_inner().map_err(|e| e.into_error().into())
 }
 
-/// The recursive estimates' ends against the batch estimates, one line a parameter.
+/// The recursive estimates' ends against the batch estimates, one line a parameter (`causal`:
+/// |Δ|/σ of the first, causal pass when there were two).
 pub fn recursive_table(ts: &[crate::ident::recursive::Trajectory]) -> String {
     let mut out = format!(
-        "{:<16} {:<8} {:>8} {:>14} {:>12} {:>14} {:>12} {:>8}\n",
-        "model", "param", "rows", "recursive", "σ", "batch", "σ batch", "|Δ|/σ"
+        "{:<16} {:<8} {:>8} {:>14} {:>12} {:>14} {:>12} {:>8} {:>8}\n",
+        "model", "param", "rows", "recursive", "σ", "batch", "σ batch", "|Δ|/σ", "causal"
     );
     for t in ts {
         for p in &t.params {
             out.push_str(&format!(
-                "{:<16} {:<8} {:>8} {:>14} {:>12} {:>14} {:>12} {:>8}\n",
+                "{:<16} {:<8} {:>8} {:>14} {:>12} {:>14} {:>12} {:>8} {:>8}\n",
                 t.model,
                 p.name,
                 t.samples,
@@ -549,6 +550,9 @@ pub fn recursive_table(ts: &[crate::ident::recursive::Trajectory]) -> String {
                 p.batch.map(fmt_num).unwrap_or_else(|| "-".into()),
                 p.batch_std_err.map(fmt_num).unwrap_or_else(|| "-".into()),
                 p.off_by_batch_sigmas
+                    .map(|v| format!("{v:.2}"))
+                    .unwrap_or_else(|| "-".into()),
+                p.causal_off_by_batch_sigmas
                     .map(|v| format!("{v:.2}"))
                     .unwrap_or_else(|| "-".into()),
             ));

@@ -152,6 +152,10 @@ pub fn run(
     let mut nav = sensors.navigation(&x);
     // The actuator drivers' last report (the adapter's measured inputs).
     let mut actuators: Option<ActuatorFeedback> = None;
+    let feedback_absent = cfg
+        .noise
+        .absent
+        .contains(&crate::vehicle::sensors::AbsentTopics::ActuatorFeedback);
     let mut cmd = Command {
         n1_rpm: plan.initial.rpm,
         n2_rpm: plan.initial.rpm,
@@ -222,8 +226,10 @@ pub fn run(
             }
             if step % n_fb == 0 {
                 let fb = sensors.actuators(&x);
-                sink.record(t, Event::Feedback(&fb))?;
-                actuators = Some(fb);
+                if !feedback_absent {
+                    sink.record(t, Event::Feedback(&fb))?;
+                    actuators = Some(fb);
+                }
             }
             if step % n_ctrl == 0 {
                 if stop.load(Ordering::Relaxed) {

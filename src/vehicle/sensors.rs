@@ -41,6 +41,33 @@ pub struct NoiseConfig {
     /// gyro), as a vehicle's driver publishes them.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub failed: Vec<FailedSensor>,
+    /// Topics the vehicle does not publish at all (a driver without feedback): absent from
+    /// the log, and nothing of them reaches the controllers.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub absent: Vec<AbsentTopics>,
+}
+
+/// Topics a vehicle may not publish.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AbsentTopics {
+    /// The actuator drivers' feedback: thruster RPM, rudder and elevator angles.
+    ActuatorFeedback,
+}
+
+impl AbsentTopics {
+    /// The log topics it stands for.
+    pub fn topics(&self) -> &'static [&'static str] {
+        use crate::log::lolo::topics;
+        match self {
+            AbsentTopics::ActuatorFeedback => &[
+                topics::THRUSTER1_FB,
+                topics::THRUSTER2_FB,
+                topics::RUDDER_FB,
+                topics::ELEVATOR_FB,
+            ],
+        }
+    }
 }
 
 /// A sensor that can fail.
@@ -77,6 +104,7 @@ impl NoiseConfig {
             depth_quantum_m: 0.0,
             fin_quantum_deg: 0.0,
             failed: vec![],
+            absent: vec![],
         }
     }
 

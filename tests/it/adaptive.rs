@@ -473,3 +473,51 @@ fn record_refuses_adaptive_settings_it_cannot_run_with() {
         assert!(err.contains(says), "{text}: {err}");
     }
 }
+
+/// A vehicle whose actuator drivers publish no feedback (the topics absent from the log
+/// altogether): the loop models take the measured propeller speed and fin angles, so no loop
+/// can estimate; every decision says which signal is missing and the fixed gains are flown.
+#[test]
+fn absent_feedback_topics_leave_every_loop_on_the_fixed_gains_and_say_which() {
+    let dir = tmp("adaptive-absent");
+    let noise = dir.join("no-feedback.toml");
+    let mut text =
+        toml::to_string(&lolo_id::vehicle::sensors::NoiseConfig::default_noise()).unwrap();
+    text.push_str("absent = [\"actuator_feedback\"]\n");
+    std::fs::write(&noise, text).unwrap();
+    let log = dir.join("absent.mcap");
+    let opts = RecordOptions {
+        output: log.clone(),
+        plan: "quick".into(),
+        adaptive: Some(nominal_models()),
+        dither: true,
+        noise: noise.to_str().unwrap().into(),
+        force: true,
+        ..RecordOptions::default()
+    };
+    let s = record(&opts, &AtomicBool::new(false), |_| {}).unwrap();
+    let data = std::fs::read(&log).unwrap();
+    let summary = mcap::Summary::read(&data).unwrap().unwrap();
+    let topics: Vec<&str> = summary
+        .channels
+        .values()
+        .map(|c| c.topic.as_str())
+        .collect();
+    for t in ["/lolo/core/rudder_fb", "/lolo/core/elevator_fb"] {
+        assert!(!topics.contains(&t), "{t} in {topics:?}");
+    }
+    assert!(topics.contains(&"/lolo/core/rudder_cmd"), "{topics:?}");
+    assert!(s.run.decisions.len() >= 3);
+    for d in &s.run.decisions {
+        assert_eq!(d.outcome, Outcome::Refused, "{d:?}");
+        assert!(
+            d.reason.starts_with("signals missing") && d.reason.contains("feedback"),
+            "{}",
+            d.reason
+        );
+    }
+    assert_eq!(
+        s.run.final_gains.as_ref().unwrap(),
+        &lolo_id::control::GainSet::nominal()
+    );
+}

@@ -53,13 +53,15 @@ fn worst(t: &Trajectory) -> f64 {
 
 #[test]
 fn recursive_iv_ends_within_one_batch_sigma_on_a_noise_free_log() {
-    // The test: λ = 1 (all data alike), RIV with causal instruments (the running RLS
-    // model simulated from each piece's measured start). Every parameter of every model within
-    // one batch σ of the batch IV — except yaw, whose structure misses the truth's sway
-    // coupling: there every choice of instruments settles at its own compromise (batch LS and
-    // batch IV are 14 σ apart on this log), and instruments from an estimate that is still
-    // learning the differential-drive maneuvers end about 3 σ from the batch IV. Yaw is held to
-    // 4 σ, and to 0.3 of the LS–IV distance (in batch σ, over all its parameters; 0.21 measured).
+    // The test: λ = 1 (all data alike), RIV in two passes (the default of
+    // `estimate --recursive`): every parameter of every model ends within one batch σ of the
+    // batch IV (0.02 σ measured). The first, causal pass — the auxiliary model on the RLS
+    // estimate of the moment, as online — does so too for every model but yaw, whose
+    // structure misses the truth's sway coupling: each maneuver alone gives parameters 40 σ
+    // apart, batch LS and batch IV are 14 σ apart, and instruments from an estimate still
+    // learning the differential-drive maneuvers settle at their own compromise, about 3 σ
+    // from the batch IV. The causal yaw is held to 4 σ and to 0.3 of the LS–IV distance (in
+    // batch σ, over all its parameters; 0.21 measured).
     let (ds, models) = noise_free("recursive-clean");
     let ts = recursive_estimates(&ds, &models, &RecursiveOptions::default()).unwrap();
     assert_eq!(
@@ -68,28 +70,9 @@ fn recursive_iv_ends_within_one_batch_sigma_on_a_noise_free_log() {
         "a trajectory for every model"
     );
     let mut overall: f64 = 0.0;
+    let mut causal: f64 = 0.0;
     for t in &ts {
         let w = worst(t);
-        println!("{}: RIV ends within {w:.2} σ of the batch IV", t.model);
-        if t.model == "yaw" {
-            let me = models.get("yaw").unwrap();
-            let (ls, iv) = (
-                me.result(Estimator::LS).unwrap(),
-                me.result(Estimator::IV).unwrap(),
-            );
-            let norm = |d: &dyn Fn(usize) -> f64| {
-                (0..iv.params.len())
-                    .map(|j| (d(j) / iv.params[j].std_err).powi(2))
-                    .sum::<f64>()
-                    .sqrt()
-            };
-            let share = norm(&|j| t.params[j].last - iv.params[j].value)
-                / norm(&|j| ls.params[j].value - iv.params[j].value);
-            println!("yaw: RIV − IV is {share:.2} of LS − IV");
-            assert!(share < 0.3, "yaw: RIV − IV is {share:.2} of LS − IV");
-            assert!(w <= 4.0, "yaw: {w:.2} σ");
-            continue;
-        }
         overall = overall.max(w);
         for p in &t.params {
             assert!(
@@ -102,8 +85,44 @@ fn recursive_iv_ends_within_one_batch_sigma_on_a_noise_free_log() {
                 p.batch_std_err
             );
         }
+        let c = t
+            .params
+            .iter()
+            .map(|p| p.causal_off_by_batch_sigmas.unwrap_or(f64::INFINITY))
+            .fold(0.0, f64::max);
+        println!(
+            "{}: RIV ends within {w:.2} σ of the batch IV (causal pass {c:.2} σ)",
+            t.model
+        );
+        if t.model == "yaw" {
+            let me = models.get("yaw").unwrap();
+            let (ls, iv) = (
+                me.result(Estimator::LS).unwrap(),
+                me.result(Estimator::IV).unwrap(),
+            );
+            let norm = |d: &dyn Fn(usize) -> f64| {
+                (0..iv.params.len())
+                    .map(|j| (d(j) / iv.params[j].std_err).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            };
+            let share = norm(&|j| t.params[j].causal.unwrap() - iv.params[j].value)
+                / norm(&|j| ls.params[j].value - iv.params[j].value);
+            println!("yaw: causal RIV − IV is {share:.2} of LS − IV");
+            assert!(share < 0.3, "yaw: causal RIV − IV is {share:.2} of LS − IV");
+            assert!(c <= 4.0, "yaw: causal {c:.2} σ");
+            continue;
+        }
+        causal = causal.max(c);
+        assert!(
+            c <= 1.0,
+            "{}: causal pass {c:.2} σ from the batch IV",
+            t.model
+        );
     }
-    println!("noise-free log: RIV within {overall:.2} σ of the batch IV (yaw aside)");
+    println!(
+        "noise-free log: RIV within {overall:.2} σ of the batch IV; the causal pass within {causal:.2} σ (yaw aside)"
+    );
 }
 
 #[test]
@@ -253,6 +272,17 @@ fn estimate_recursive_refuses_a_forgetting_factor_outside_0_1() {
         stderr.contains("forgetting factor must be in (0, 1]"),
         "{stderr}"
     );
+    let (ok, _, stderr) = run(&[
+        "estimate",
+        shipped_log().to_str().unwrap(),
+        "--recursive",
+        "--passes",
+        "3",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!ok);
+    assert!(stderr.contains("1 or 2 passes"), "{stderr}");
     // The options need --recursive.
     let (ok, _, stderr) = run(&["estimate", "x.mcap", "--method", "rls"]);
     assert!(!ok);
