@@ -52,6 +52,26 @@ fn transect() -> &'static (PathBuf, RecordSummary) {
     })
 }
 
+/// A loop's decisions in a run.
+fn of_loop<'a>(s: &'a RecordSummary, name: &str) -> Vec<&'a lolo_id::adaptive::Decision> {
+    s.run
+        .decisions
+        .iter()
+        .filter(|d| d.loop_name == name)
+        .collect()
+}
+
+/// A noise file at `path`: the default noise and one more line (a failed sensor, an absent
+/// topic).
+fn noise_with(path: &std::path::Path, line: &str) -> PathBuf {
+    let mut text =
+        toml::to_string(&lolo_id::vehicle::sensors::NoiseConfig::default_noise()).unwrap();
+    text.push_str(line);
+    text.push('\n');
+    std::fs::write(path, text).unwrap();
+    path.to_path_buf()
+}
+
 fn relative_change(a: &PidGains, b: &PidGains) -> f64 {
     [(a.kp, b.kp), (a.ki, b.ki), (a.kd, b.kd)]
         .iter()
@@ -269,11 +289,7 @@ fn case_5_adaptive_gains_beat_the_fixed_ones_after_a_mid_mission_change() {
 #[test]
 fn a_failed_sensor_leaves_its_loop_on_the_fixed_gains_and_says_so() {
     let dir = tmp("adaptive-failed");
-    let noise = dir.join("dvl-failed.toml");
-    let mut text =
-        toml::to_string(&lolo_id::vehicle::sensors::NoiseConfig::default_noise()).unwrap();
-    text.push_str("failed = [\"velocity\"]\n");
-    std::fs::write(&noise, text).unwrap();
+    let noise = noise_with(&dir.join("dvl-failed.toml"), "failed = [\"velocity\"]");
     let opts = RecordOptions {
         output: dir.join("failed.mcap"),
         adaptive: Some(nominal_models()),
@@ -283,12 +299,7 @@ fn a_failed_sensor_leaves_its_loop_on_the_fixed_gains_and_says_so() {
         ..RecordOptions::default()
     };
     let s = record(&opts, &AtomicBool::new(false), |_| {}).unwrap();
-    let speed: Vec<_> = s
-        .run
-        .decisions
-        .iter()
-        .filter(|d| d.loop_name == "speed")
-        .collect();
+    let speed = of_loop(&s, "speed");
     assert!(!speed.is_empty());
     for d in &speed {
         assert_eq!(d.outcome, Outcome::Refused, "{d:?}");
@@ -385,20 +396,19 @@ fn the_speed_loop_adapts_to_the_surge_model_at_the_transect_speed() {
     );
 }
 
-/// The revert: the rudders lose 90 % of their lift at 300 s, right after an update; with the
-/// revert threshold at 2× the prediction error of the model the flown set was designed on
-/// grows past it, the last good set is restored (and said so), and adaptation goes on.
+/// The revert: the rudders lose all their lift at 300 s (torn off), right after an update; the
+/// prediction error of the model the flown set was designed on grows past the default 4×, the
+/// last good set is restored (and said so), and adaptation goes on (the heading then turns by
+/// differential thrust, and the estimate finds the rudder gain at its lower bound).
 #[test]
 fn a_model_that_stops_predicting_reverts_to_the_last_good_gains() {
     let dir = tmp("adaptive-revert");
     let scenario = dir.join("rudder-lost.toml");
     std::fs::write(
         &scenario,
-        "name = \"rudder-lost\"\ndescription = \"The rudders lose 90 % of their lift at 300 s.\"\n[[changes]]\nat_s = 300.0\nrudder_lift_scale = 0.1\n",
+        "name = \"rudder-lost\"\ndescription = \"The rudders are torn off at 300 s.\"\n[[changes]]\nat_s = 300.0\nrudder_lift_scale = 0.0\n",
     )
     .unwrap();
-    let cfg = dir.join("adaptive.toml");
-    std::fs::write(&cfg, "revert_ratio = 2.0\n").unwrap();
     let opts = RecordOptions {
         output: dir.join("lost.mcap"),
         scenario: scenario.to_str().unwrap().into(),
@@ -406,16 +416,10 @@ fn a_model_that_stops_predicting_reverts_to_the_last_good_gains() {
         dither: true,
         force: true,
         adaptive: Some(nominal_models()),
-        adaptive_config: Some(cfg),
         ..RecordOptions::default()
     };
     let s = record(&opts, &AtomicBool::new(false), |_| {}).unwrap();
-    let heading: Vec<_> = s
-        .run
-        .decisions
-        .iter()
-        .filter(|d| d.loop_name == "heading")
-        .collect();
+    let heading = of_loop(&s, "heading");
     let i = heading
         .iter()
         .position(|d| d.outcome == Outcome::Reverted)
@@ -427,7 +431,7 @@ fn a_model_that_stops_predicting_reverts_to_the_last_good_gains() {
         });
     let d = heading[i];
     assert!(d.t_s > 300.0, "{d:?}");
-    assert!(d.prediction_error_ratio > 2.0, "{d:?}");
+    assert!(d.prediction_error_ratio > 4.0, "{d:?}");
     assert!(
         d.reason.contains("last good gains restored"),
         "{}",
@@ -480,11 +484,10 @@ fn record_refuses_adaptive_settings_it_cannot_run_with() {
 #[test]
 fn absent_feedback_topics_leave_every_loop_on_the_fixed_gains_and_say_which() {
     let dir = tmp("adaptive-absent");
-    let noise = dir.join("no-feedback.toml");
-    let mut text =
-        toml::to_string(&lolo_id::vehicle::sensors::NoiseConfig::default_noise()).unwrap();
-    text.push_str("absent = [\"actuator_feedback\"]\n");
-    std::fs::write(&noise, text).unwrap();
+    let noise = noise_with(
+        &dir.join("no-feedback.toml"),
+        "absent = [\"actuator_feedback\"]",
+    );
     let log = dir.join("absent.mcap");
     let opts = RecordOptions {
         output: log.clone(),
