@@ -524,3 +524,66 @@ fn absent_feedback_topics_leave_every_loop_on_the_fixed_gains_and_say_which() {
         &lolo_id::control::GainSet::nominal()
     );
 }
+
+/// Vehicles that differ from LoLo in structure (one propeller: no differential thrust, the
+/// speed plant at half the thrust; first-order fin servos with a dead time) flown adaptively
+/// over their own offline models: an hour without dither moves no gain (every decision a
+/// refusal for lack of excitation), the dither makes the speed and heading loops adapt.
+#[test]
+fn vehicles_that_are_not_lolo_adapt_with_the_dither_and_hold_without_it() {
+    for scenario in ["one-propeller", "first-order-fins"] {
+        let dir = tmp(&format!("adaptive-{scenario}"));
+        let log = dir.join("autotune.mcap");
+        let models = dir.join("models.json");
+        let (ok, _, err) = run(&[
+            "record",
+            "--scenario",
+            scenario,
+            "-o",
+            log.to_str().unwrap(),
+            "--force",
+        ]);
+        assert!(ok, "{err}");
+        let (ok, _, err) = run(&[
+            "estimate",
+            log.to_str().unwrap(),
+            "-o",
+            models.to_str().unwrap(),
+        ]);
+        assert!(ok, "{err}");
+        let fly = |dither: bool| {
+            let opts = RecordOptions {
+                output: dir.join(format!("transect-{dither}.mcap")),
+                scenario: scenario.into(),
+                plan: "transect".into(),
+                dither,
+                force: true,
+                adaptive: Some(models.clone()),
+                ..RecordOptions::default()
+            };
+            record(&opts, &AtomicBool::new(false), |_| {}).unwrap()
+        };
+        let quiet = fly(false);
+        assert!(quiet.run.decisions.len() >= 3 * 70);
+        for d in &quiet.run.decisions {
+            assert_eq!(d.outcome, Outcome::Refused, "{scenario}: {d:?}");
+            assert!(
+                d.reason.starts_with("no excitation"),
+                "{scenario}: {}",
+                d.reason
+            );
+        }
+        let excited = fly(true);
+        for name in ["speed", "heading"] {
+            let applied = of_loop(&excited, name)
+                .iter()
+                .filter(|d| d.outcome == Outcome::Applied)
+                .count();
+            assert!(
+                applied >= 40,
+                "{scenario} {name}: {applied} updates applied: {:?}",
+                lolo_id::adaptive::summary(&excited.run.decisions)
+            );
+        }
+    }
+}
