@@ -924,12 +924,20 @@ pub fn summary(decisions: &[Decision]) -> Vec<String> {
                 .map(|d| d.relative_std_err)
                 .fold(f64::NAN, f64::min);
             format!(
-                "{name}: {} applied, {} refused{}, {} reverted; best known to ±{:.1} %; gains now {}",
+                "{name}: {} applied, {} refused{}, {} reverted; best known to {}; gains now {}",
                 count(Outcome::Applied),
                 count(Outcome::Refused),
-                if why.is_empty() { String::new() } else { format!(" ({why})") },
+                if why.is_empty() {
+                    String::new()
+                } else {
+                    format!(" ({why})")
+                },
                 count(Outcome::Reverted),
-                100.0 * info,
+                if info <= 1.0 {
+                    format!("±{:.1} %", 100.0 * info)
+                } else {
+                    "more than ±100 %".into()
+                },
                 last.map(|g| format!("kp {:.4}, ki {:.4}, kd {:.4}", g.kp, g.ki, g.kd))
                     .unwrap_or_default()
             )
