@@ -564,18 +564,27 @@ fn with_plant(plants: &Plants, name: &str, c: &[f64]) -> Plants {
     p
 }
 
-/// Moves each of K_p, K_i, K_d from `cur` towards `target` by at most `frac` of its current
-/// value (a gain at 0 stays at 0; no sign change). Returns the limited gains and whether a
-/// limit acted.
+/// Moves K_p, K_i, K_d from `cur` along the straight line towards `target`, as far as the
+/// first of them may go: each by at most `frac` of its current value (a gain at 0 stays at 0;
+/// no sign change). Moving along the line keeps the gains' proportions between two designs;
+/// clamping each gain alone would fly sets neither design is (and whose margins neither has).
+/// Returns the limited gains and whether the limit acted.
 fn rate_limited(cur: &PidGains, target: &PidGains, frac: f64) -> (PidGains, bool) {
-    let lim = |c: f64, t: f64| {
-        let d = frac * c.abs();
-        t.clamp(c - d, c + d)
-    };
+    let pairs = [
+        (cur.kp, target.kp),
+        (cur.ki, target.ki),
+        (cur.kd, target.kd),
+    ];
+    let s = pairs
+        .iter()
+        .filter(|(c, t)| *c != 0.0 && t != c)
+        .map(|(c, t)| frac * c.abs() / (t - c).abs())
+        .fold(1.0f64, f64::min);
+    let step = |c: f64, t: f64| if c == 0.0 { 0.0 } else { c + s * (t - c) };
     let g = PidGains {
-        kp: lim(cur.kp, target.kp),
-        ki: lim(cur.ki, target.ki),
-        kd: lim(cur.kd, target.kd),
+        kp: step(cur.kp, target.kp),
+        ki: step(cur.ki, target.ki),
+        kd: step(cur.kd, target.kd),
         setpoint_weight: target.setpoint_weight,
         ..*cur
     };
@@ -963,10 +972,12 @@ mod tests {
             kd: -1.0,
             ..cur
         };
+        // Along the line to the target, as far as ki may go (0.08 of 0.5: s = 0.16): kp moves
+        // 0.32 of its 2 (16 %), ki 0.08 of its 0.4 (20 %), kd stays 0.
         let (g, acted) = rate_limited(&cur, &target, 0.2);
         assert!(acted);
-        assert!((g.kp + 2.4).abs() < 1e-12);
-        assert!((g.ki + 0.32).abs() < 1e-12);
+        assert!((g.kp + 2.32).abs() < 1e-12, "{g:?}");
+        assert!((g.ki + 0.32).abs() < 1e-12, "{g:?}");
         assert_eq!(g.kd, 0.0);
     }
 
