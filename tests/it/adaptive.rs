@@ -17,22 +17,32 @@ use crate::common::{run, tmp};
 fn nominal_models() -> PathBuf {
     static MODELS: OnceLock<PathBuf> = OnceLock::new();
     MODELS
-        .get_or_init(|| {
-            let dir = tmp("adaptive-nominal");
-            let log = dir.join("nominal.mcap");
-            let models = dir.join("nominal.models.json");
-            let (ok, _, err) = run(&["record", "-o", log.to_str().unwrap(), "--force"]);
-            assert!(ok, "{err}");
-            let (ok, _, err) = run(&[
-                "estimate",
-                log.to_str().unwrap(),
-                "-o",
-                models.to_str().unwrap(),
-            ]);
-            assert!(ok, "{err}");
-            models
-        })
+        .get_or_init(|| autotune_models(&tmp("adaptive-nominal"), "nominal"))
         .clone()
+}
+
+/// A scenario's autotune log recorded into `dir` and its offline models estimated (through the
+/// binary, as a user does); the models file.
+fn autotune_models(dir: &std::path::Path, scenario: &str) -> PathBuf {
+    let log = dir.join("autotune.mcap");
+    let models = dir.join("models.json");
+    let (ok, _, err) = run(&[
+        "record",
+        "--scenario",
+        scenario,
+        "-o",
+        log.to_str().unwrap(),
+        "--force",
+    ]);
+    assert!(ok, "{err}");
+    let (ok, _, err) = run(&[
+        "estimate",
+        log.to_str().unwrap(),
+        "-o",
+        models.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    models
 }
 
 /// The one-hour transect without dither, flown adaptively (recorded once).
@@ -533,24 +543,7 @@ fn absent_feedback_topics_leave_every_loop_on_the_fixed_gains_and_say_which() {
 fn vehicles_that_are_not_lolo_adapt_with_the_dither_and_hold_without_it() {
     for scenario in ["one-propeller", "first-order-fins"] {
         let dir = tmp(&format!("adaptive-{scenario}"));
-        let log = dir.join("autotune.mcap");
-        let models = dir.join("models.json");
-        let (ok, _, err) = run(&[
-            "record",
-            "--scenario",
-            scenario,
-            "-o",
-            log.to_str().unwrap(),
-            "--force",
-        ]);
-        assert!(ok, "{err}");
-        let (ok, _, err) = run(&[
-            "estimate",
-            log.to_str().unwrap(),
-            "-o",
-            models.to_str().unwrap(),
-        ]);
-        assert!(ok, "{err}");
+        let models = autotune_models(&dir, scenario);
         let fly = |dither: bool| {
             let opts = RecordOptions {
                 output: dir.join(format!("transect-{dither}.mcap")),
