@@ -1,8 +1,8 @@
 //! Indirect adaptive control (seed 3.4.1; METHOD.md §6): the autopilot flies a gain set while
 //! recursive IV estimators follow the linear loop models (speed, pitch, heading: the ARX models
-//! of METHOD.md §3.3, at 5 Hz, on the signals the offline plant was fitted on); every `period_s` each loop's gains are redesigned from the current
-//! estimate by the same pole placement at the same ω as the offline design, and applied only
-//! when every safeguard holds:
+//! of METHOD.md §3.3, at 5 Hz, on the signals the offline plant was fitted on); every
+//! `period_s` each loop's gains are redesigned from the current estimate by the same pole
+//! placement at the same ω as the offline design, and applied only when every safeguard holds:
 //! 1. persistent excitation: a covariance test, every continuous parameter the design uses
 //!    known to `max_relative_std_err` (1σ, relative), and no missing signal;
 //! 2. the estimate has a stable continuous counterpart, projected into ±`bound_fraction` of
@@ -23,7 +23,7 @@ use crate::control::{GainSet, PidGains};
 use crate::ident::estimate::loop_structures;
 use crate::ident::linear::{continuous_gradient, continuous_values};
 use crate::ident::recursive::{Forgetting, RecursiveEstimator};
-use crate::ident::structures::Arx;
+use crate::ident::structures::{diverged, Arx};
 use crate::tune::plants::Plants;
 use crate::tune::spec::Spec;
 use crate::tune::{design_at, loop_margins, TuneResult};
@@ -260,7 +260,8 @@ impl LoopAdapter {
     /// The persistent-excitation measure, a covariance test in the parameters the redesign
     /// uses: the largest relative standard error σ_c/|c_offline| over the continuous
     /// parameters c (K, T; pitch K, a1, a2), σ_c² = σ²·gᵀ(P0⁻¹ + R)⁻¹g with g = ∂c/∂θ at the
-    /// offline plant (the centre of the bounds; an estimate gone astray would judge itself), σ² the equation noise, P0 the prior in its units and R = Σλ^{t−k}ζζᵀ the
+    /// offline plant (the centre of the bounds; an estimate gone astray would judge itself),
+    /// σ² the equation noise, P0 the prior in its units and R = Σλ^{t−k}ζζᵀ the
     /// forgetting-weighted information of the instruments over the dynamic coefficients,
     /// the offset left free (its Schur complement: a steady trim tells nothing). The
     /// instruments, not the regressors: measurement noise makes Σφφᵀ grow without telling
@@ -290,7 +291,8 @@ impl LoopAdapter {
         // (P0⁻¹ + R)⁻¹ = D (I + D R D)⁻¹ D with D = P0^½ (well scaled whatever the units).
         let d: Vec<f64> = self.p0[..nd].iter().map(|v| v.sqrt()).collect();
         let m = DMatrix::from_fn(nd, nd, |a, b| {
-            f64::from(u8::from(a == b)) + d[a] * rd(a, b) * d[b]
+            let identity = if a == b { 1.0 } else { 0.0 };
+            identity + d[a] * rd(a, b) * d[b]
         });
         let Some(chol) = m.cholesky() else {
             return f64::INFINITY;
@@ -395,17 +397,13 @@ impl LoopAdapter {
         let ord = self.arx.na.max(self.arx.nb + self.arx.delay);
         let aux = if self.ys.len() >= ord.max(1) {
             let k = self.ys.len() - 1;
-            let v: f64 = self
+            let v = self
                 .arx
-                .regressors(&self.xs, &self.ya, k)
-                .iter()
-                .zip(self.est.theta())
-                .map(|(r, t)| r * t)
-                .sum();
-            if v.is_finite() && v.abs() <= 10.0 * self.largest.max(1e-9) {
-                v
-            } else {
+                .next_output(self.est.theta(), &self.xs, &self.ya, k, H);
+            if diverged(v, self.largest) {
                 y
+            } else {
+                v
             }
         } else {
             y
@@ -853,12 +851,12 @@ impl Adapter {
             // that does not make them worse may go: for the depth loop (not adapted) under a
             // pitch update, and for the loop itself when its rate-limited step heads for a
             // design that meets them (the vehicle changed; the full step would be too large).
-            let towards_good =
-                lp != name || loop_margins(&plants, lp, &designed).is_ok_and(|d| ok(&d));
-            let flown = towards_good
+            let may_excuse =
+                || lp != name || loop_margins(&plants, lp, &designed).is_ok_and(|d| ok(&d));
+            let flown = (!ok(&m) && may_excuse())
                 .then(|| loop_margins(&plants, lp, &self.current).ok())
                 .flatten();
-            if let Some(f) = flown.filter(|f| !ok(&m) && !ok(f)) {
+            if let Some(f) = flown.filter(|f| !ok(f)) {
                 if m.gain_margin_db >= f.gain_margin_db - 0.5
                     && m.phase_margin_deg >= f.phase_margin_deg - 1.0
                 {
@@ -979,6 +977,81 @@ mod tests {
         assert!((g.kp + 2.32).abs() < 1e-12, "{g:?}");
         assert!((g.ki + 0.32).abs() < 1e-12, "{g:?}");
         assert_eq!(g.kd, 0.0);
+    }
+
+    /// The excitation measure against an independent computation: the full posterior
+    /// covariance σ²(P0⁻¹ + Σζζᵀ)⁻¹ by matrix inverse with the offset's prior made vague
+    /// (1e12 × its own: the offset left free), and the gradients of T = −h/ln(−a1_z),
+    /// K = b1_z/(1 + a1_z) written out by hand.
+    #[test]
+    fn the_excitation_measure_is_the_relative_standard_error_of_k_and_t() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let [_, _, heading] = loop_structures();
+        let (k0, t0) = (0.5, 3.0);
+        let (theta0, p0) = arx_prior("heading", &[k0, t0], 0.05);
+        let noise_var = 2e-7;
+        let p0: Vec<f64> = p0.iter().map(|v| v / noise_var).collect();
+        let est = RecursiveEstimator::new(&theta0, &p0, 1.0, Forgetting::Regularised).unwrap();
+        let mut l = LoopAdapter {
+            name: "heading".into(),
+            instruments: None,
+            from_command: false,
+            arx: heading,
+            est,
+            p0: p0.clone(),
+            noise_var,
+            theta0: theta0.clone(),
+            omega: 0.3,
+            nominal: vec![k0, t0],
+            xs: vec![],
+            ys: vec![],
+            ya: vec![],
+            largest: 0.0,
+            block: (0.0, 0.0, 0),
+            missing: (0, 0),
+            rows: vec![],
+            applied_theta: None,
+            baseline: f64::NAN,
+            probation: None,
+        };
+        let before = l.relative_std_err();
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
+        let g = Normal::new(0.0, 1.0).unwrap();
+        let mut r = DMatrix::<f64>::zeros(3, 3);
+        for _ in 0..400 {
+            // r[k] around a trim of 0.02 rad/s, δr[k] around 0.01 rad, and the offset.
+            let z = [
+                -(0.02 + 0.003 * g.sample(&mut rng)),
+                0.01 + 0.004 * g.sample(&mut rng),
+                1.0,
+            ];
+            l.est.update_iv(&z, &z, 0.0);
+            let v = DVector::from_row_slice(&z);
+            r += &v * v.transpose();
+        }
+        let mut prior = DMatrix::<f64>::zeros(3, 3);
+        for j in 0..3 {
+            prior[(j, j)] = 1.0 / p0[j];
+        }
+        prior[(2, 2)] /= 1e12;
+        let cov = (prior + r).try_inverse().unwrap() * noise_var;
+        let (a, b, h) = (theta0[0], theta0[1], H);
+        let ln = (-a).ln();
+        let t = -h / ln;
+        let k = b / (1.0 + a);
+        let grad_t = DVector::from_row_slice(&[h / (a * ln * ln), 0.0, 0.0]);
+        let grad_k = DVector::from_row_slice(&[-b / (1.0 + a).powi(2), 1.0 / (1.0 + a), 0.0]);
+        assert!((t - t0).abs() < 1e-9 && (k - k0).abs() < 1e-9);
+        let rel = |g: &DVector<f64>, c: f64| (g.dot(&(&cov * g))).sqrt() / c;
+        let expected = rel(&grad_t, t0).max(rel(&grad_k, k0));
+        let got = l.relative_std_err();
+        assert!(
+            (got / expected - 1.0).abs() < 1e-4,
+            "measure {got} vs {expected}"
+        );
+        // The data narrowed it from the prior's ±50 % or so.
+        assert!(before > 0.4 && got < 0.5 * before, "{before} → {got}");
     }
 
     #[test]

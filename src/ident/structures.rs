@@ -146,7 +146,9 @@ impl PartialEq for Fitted {
 
 /// Whether an auxiliary model's state has diverged: not finite, or beyond 10 times the largest
 /// measured magnitude so far (`largest`).
-fn diverged(x: f64, largest: f64) -> bool {
+/// Whether an auxiliary model's state has run away: not finite, or 10 times the largest
+/// measured one.
+pub(crate) fn diverged(x: f64, largest: f64) -> bool {
     !x.is_finite() || x.abs() > 10.0 * largest + 1e-9
 }
 
@@ -785,7 +787,7 @@ impl Arx {
     }
     /// The simulated output at k + 1 from the outputs `y` up to k (rate-limited where the model
     /// has a rate limit), NaN where not finite.
-    fn next_output(&self, th: &[f64], x: &[f64], y: &[f64], k: usize, h: f64) -> f64 {
+    pub fn next_output(&self, th: &[f64], x: &[f64], y: &[f64], k: usize, h: f64) -> f64 {
         let mut v: f64 = self
             .regressor_iter(x, y, k)
             .zip(th)
