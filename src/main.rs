@@ -323,7 +323,13 @@ fn print_recorded(summary: &record::RecordSummary, opts: &RecordOptions) {
 
 /// The adaptive controller's decisions in brief, and their report beside the log.
 fn print_adaptive(summary: &record::RecordSummary, opts: &RecordOptions) -> anyhow::Result<()> {
-    println!("adaptive controller (/lolo_id/adaptive):");
+    println!(
+        "adaptive controller (/lolo_id/adaptive), redesigning to {}:",
+        summary
+            .adaptive_spec
+            .as_deref()
+            .unwrap_or("the default spec")
+    );
     let lines = lolo_id::adaptive::summary(&summary.run.decisions);
     for line in &lines {
         println!("  {line}");

@@ -37,6 +37,9 @@ pub struct RecordOptions {
     pub dither: bool,
     /// The adapter's settings (TOML of [`AdaptiveConfig`]); default: its defaults.
     pub adaptive_config: Option<PathBuf>,
+    /// The design spec the adapter redesigns to (TOML, the file `fit` and `tune` take: the one
+    /// that designed the flown gains); default: the default spec.
+    pub spec: Option<PathBuf>,
 }
 
 impl Default for RecordOptions {
@@ -52,6 +55,7 @@ impl Default for RecordOptions {
             adaptive: None,
             dither: false,
             adaptive_config: None,
+            spec: None,
         }
     }
 }
@@ -65,6 +69,8 @@ pub struct RecordSummary {
     pub plan: String,
     /// The name of the gain set the vehicle's controllers ran.
     pub gains: String,
+    /// The spec the adapter redesigned to, for a person (None: not adaptive).
+    pub adaptive_spec: Option<String>,
 }
 
 /// The simulation set up from the options, before anything is written.
@@ -78,14 +84,14 @@ pub fn prepare(opts: &RecordOptions) -> anyhow::Result<(SimConfig, Scenario)> {
     let gains = gains_for(opts.gains.as_deref(), &scenario)?;
     let adaptive: Option<Box<dyn sim::OnlineTuner>> = match &opts.adaptive {
         Some(models) => {
-            let cfg = match &opts.adaptive_config {
-                Some(p) => AdaptiveConfig::load(p)?,
-                None => AdaptiveConfig::default(),
-            };
-            Some(Box::new(adapter_for(models, &gains, cfg)?))
+            let (cfg, spec) = adaptive_settings(opts)?;
+            Some(Box::new(adapter_for(models, &gains, cfg, &spec)?))
         }
         None if opts.adaptive_config.is_some() => {
             anyhow::bail!("--adaptive-config needs --adaptive MODELS")
+        }
+        None if opts.spec.is_some() => {
+            anyhow::bail!("--spec needs --adaptive MODELS (the spec the adapter redesigns to)")
         }
         None => None,
     };
@@ -112,15 +118,63 @@ pub fn prepare(opts: &RecordOptions) -> anyhow::Result<(SimConfig, Scenario)> {
     Ok((cfg, scenario))
 }
 
+/// The adapter's settings and the spec it redesigns to: the files the options name, else the
+/// defaults.
+fn adaptive_settings(opts: &RecordOptions) -> anyhow::Result<(AdaptiveConfig, Spec)> {
+    let cfg = match &opts.adaptive_config {
+        Some(p) => AdaptiveConfig::load(p)?,
+        None => AdaptiveConfig::default(),
+    };
+    let spec = match &opts.spec {
+        Some(p) => Spec::load(p)?,
+        None => Spec::default(),
+    };
+    Ok((cfg, spec))
+}
+
+/// The spec the adapter redesigns to, for a person: its file, or the default spec.
+fn spec_name(opts: &RecordOptions) -> String {
+    match &opts.spec {
+        Some(p) => p.display().to_string(),
+        None => "the default spec".into(),
+    }
+}
+
+/// The `adaptive` metadata record of an adaptive log: the models flown over, the spec the
+/// redesigns followed (its file and its TOML) and the adapter's settings.
+fn adaptive_metadata(opts: &RecordOptions) -> anyhow::Result<Option<BTreeMap<String, String>>> {
+    let Some(models) = &opts.adaptive else {
+        return Ok(None);
+    };
+    let (cfg, spec) = adaptive_settings(opts)?;
+    let settings = opts
+        .adaptive_config
+        .as_ref()
+        .map_or("the default settings".into(), |p| p.display().to_string());
+    Ok(Some(map(&[
+        ("models", models.display().to_string()),
+        ("spec", spec_name(opts)),
+        ("spec_toml", toml::to_string(&spec).unwrap_or_default()),
+        ("settings", settings),
+        ("settings_toml", toml::to_string(&cfg).unwrap_or_default()),
+    ])))
+}
+
 /// The adaptive controller over the offline models in `path`, flying `gains` first: the
-/// offline design (the default spec) gives each loop's plant, bounds and ω.
-fn adapter_for(path: &Path, gains: &GainSet, cfg: AdaptiveConfig) -> anyhow::Result<Adapter> {
+/// offline design to `spec` gives each loop's plant, bounds and ω, and the redesigns follow the
+/// same spec (its margins, ζ, α).
+fn adapter_for(
+    path: &Path,
+    gains: &GainSet,
+    cfg: AdaptiveConfig,
+    spec: &Spec,
+) -> anyhow::Result<Adapter> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("reading the models file {}", path.display()))?;
     let models: Models = serde_json::from_str(&text)
         .with_context(|| format!("{} is not a models file", path.display()))?;
     crate::tune::check_models(&models)?;
-    let tuned = crate::tune::tune(&models, &Spec::default(), gains);
+    let tuned = crate::tune::tune(&models, spec, gains);
     // Each loop's equation noise at 5 Hz: the offline linear model's residual variance.
     let noise: BTreeMap<Loop, f64> = [Loop::Speed, Loop::Pitch, Loop::Heading]
         .into_iter()
@@ -234,7 +288,7 @@ pub fn record(
             return Err(e.into());
         }
     };
-    let metadata = vec![
+    let mut metadata = vec![
         (
             "lolo_id".to_string(),
             map(&[
@@ -284,6 +338,9 @@ pub fn record(
             )]),
         ),
     ];
+    if let Some(a) = adaptive_metadata(opts)? {
+        metadata.push(("adaptive".to_string(), a));
+    }
     let written = writer.finish(&metadata)?;
     Ok(RecordSummary {
         run,
@@ -292,5 +349,6 @@ pub fn record(
         scenario: scenario.name,
         gains: cfg.gains.name.clone(),
         plan: cfg.plan.name,
+        adaptive_spec: opts.adaptive.is_some().then(|| spec_name(opts)),
     })
 }

@@ -19,7 +19,8 @@ pub struct AdaptiveConfig {
     pub max_relative_std_err: f64,
     /// Plausible bounds: each continuous parameter within ±this fraction of the offline one.
     pub bound_fraction: f64,
-    /// Largest relative change of a gain per update.
+    /// Largest relative change of a gain per update, in (0, 1): a gain moved by its whole value
+    /// reaches 0 (and one at 0 stays there), beyond it changes sign.
     pub max_gain_change: f64,
     /// Revert when the probation period's prediction-error variance exceeds this × the one at
     /// the update.
@@ -123,9 +124,9 @@ impl AdaptiveConfig {
                 self.bound_fraction
             ));
         }
-        if !positive(self.max_gain_change) {
+        if !(positive(self.max_gain_change) && self.max_gain_change < 1.0) {
             return Err(format!(
-                "max_gain_change must be > 0, not {}",
+                "max_gain_change must be in (0, 1) (a relative change of 1 takes a gain to 0, more changes its sign), not {}",
                 self.max_gain_change
             ));
         }
@@ -166,6 +167,26 @@ mod tests {
             depth.check(),
             Err("loops: no loop named depth (speed, pitch, heading)".into())
         );
+    }
+
+    #[test]
+    fn a_gain_change_that_could_reach_zero_or_flip_a_sign_is_refused() {
+        for bad in [1.0, 1.5, 0.0, -0.1, f64::NAN] {
+            let cfg = AdaptiveConfig {
+                max_gain_change: bad,
+                ..AdaptiveConfig::default()
+            };
+            let e = cfg.check().unwrap_err();
+            assert!(
+                e.starts_with("max_gain_change must be in (0, 1)"),
+                "{bad}: {e}"
+            );
+        }
+        let ok = AdaptiveConfig {
+            max_gain_change: 0.99,
+            ..AdaptiveConfig::default()
+        };
+        assert_eq!(ok.check(), Ok(()));
     }
 
     #[test]

@@ -1,22 +1,20 @@
 //! One loop's online estimator: the control-rate samples decimated to 5 Hz rows, the recursive
-//! IV (or RLS) update with the auxiliary model's instruments, the persistent-excitation
-//! measure, the period's prediction errors, and the probation of the last update.
+//! IV (or RLS) update, the auxiliary model's instruments (for the IV and, whichever estimator
+//! runs, for the persistent-excitation measure), the period's prediction errors, and the
+//! probation of the last update.
 
 use std::collections::BTreeMap;
 
 use nalgebra::{DMatrix, DVector};
 
 use super::config::{AdaptiveConfig, OnlineEstimator};
-use super::model::{arx_prior, offline, Adapted, H};
+use super::model::{arx_prior, offline, Adapted, RowRate};
 use crate::base::Loop;
 use crate::control::GainSet;
 use crate::ident::recursive::{Forgetting, RecursiveEstimator};
 use crate::ident::structures::{continuous_gradient, continuous_values, diverged, Arx};
 use crate::sim::Sample;
 use crate::tune::TuneResult;
-
-/// 5 Hz samples from the 20 Hz control rate: block means (an anti-alias filter).
-const DECIMATE: usize = 4;
 
 /// A loop model's input and output at one sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -32,21 +30,32 @@ pub(super) struct SignalNames {
     pub output: &'static str,
 }
 
-/// The control-rate samples of the 5 Hz row being made: their sums and count.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+/// The control-rate samples of the row being made: their sums and count, of `size`.
+#[derive(Debug, Clone, Copy, PartialEq)]
 struct Block {
     input: f64,
     output: f64,
     n: usize,
+    size: usize,
 }
 
 impl Block {
-    /// Adds a sample; every DECIMATE-th one gives the block's mean and starts a new block.
+    /// An empty block of `size` samples.
+    fn of(size: usize) -> Block {
+        Block {
+            input: 0.0,
+            output: 0.0,
+            n: 0,
+            size,
+        }
+    }
+
+    /// Adds a sample; every `size`-th one gives the block's mean and starts a new block.
     fn add(&mut self, s: Signals) -> Option<Signals> {
         self.input += s.input;
         self.output += s.output;
         self.n += 1;
-        if self.n < DECIMATE {
+        if self.n < self.size {
             return None;
         }
         let n = self.n as f64;
@@ -54,9 +63,17 @@ impl Block {
             input: self.input / n,
             output: self.output / n,
         };
-        *self = Block::default();
+        *self = Block::of(self.size);
         Some(mean)
     }
+}
+
+/// The probation's verdict on an update: the prediction-error ratio (NaN: no rows), and why
+/// the set fails it, if it does.
+#[derive(Debug, Clone, PartialEq)]
+pub(super) struct Probation {
+    pub ratio: f64,
+    pub failed: Option<String>,
 }
 
 /// Control samples of the period without the input / the output measured.
@@ -79,7 +96,16 @@ pub(super) struct LoopAdapter {
     pub lp: Adapted,
     pub arx: Arx,
     /// The instruments' structure: `arx` with the input one sample later (x[k−1] for x[k]).
-    pub instruments: Option<Arx>,
+    pub instruments: Arx,
+    /// Which estimator updates θ (the instruments are made for the excitation measure
+    /// whichever it is).
+    pub estimator: OnlineEstimator,
+    /// The rows: the control samples in each, and their period.
+    pub rate: RowRate,
+    /// The forgetting factor per row.
+    pub lambda: f64,
+    /// The forgetting-weighted information of the instruments, Σλ^{t−k}ζζᵀ (p×p row-major).
+    pub excitation: Vec<f64>,
     /// Whether the input is the command (the offline plant has the actuator's lag inside).
     pub from_command: bool,
     pub est: RecursiveEstimator,
@@ -119,6 +145,7 @@ impl LoopAdapter {
         cfg: &AdaptiveConfig,
         tuned: &TuneResult,
         noise: &BTreeMap<Loop, f64>,
+        rate: RowRate,
     ) -> Result<LoopAdapter, String> {
         let name = lp.name();
         let omega = tuned
@@ -127,22 +154,28 @@ impl LoopAdapter {
             .map(|l| l.omega);
         let plant = offline(&tuned.plants, lp)?;
         let omega = omega.ok_or_else(|| format!("{name}: no offline design"))?;
-        let prior = arx_prior(lp, &plant.nominal, plant.output_scale);
+        let prior = arx_prior(lp, &plant.nominal, plant.output_scale, rate.h);
         let var = noise
             .get(&lp.as_loop())
             .copied()
             .filter(|v| *v > 0.0 && v.is_finite());
         let noise_var = var.unwrap_or(1.0);
         let p0: Vec<f64> = prior.variance.iter().map(|p| p / noise_var).collect();
-        let est = RecursiveEstimator::new(&prior.theta, &p0, cfg.lambda, Forgetting::Regularised)
+        let lambda = rate.forgetting(cfg.lambda);
+        let est = RecursiveEstimator::new(&prior.theta, &p0, lambda, Forgetting::Regularised)
             .map_err(|e| format!("{name}: {e}"))?;
         let arx = lp.arx();
+        let n = prior.theta.len();
         Ok(LoopAdapter {
             lp,
-            instruments: (cfg.estimator == OnlineEstimator::Iv).then(|| Arx {
+            instruments: Arx {
                 delay: arx.delay + 1,
                 ..arx.clone()
-            }),
+            },
+            estimator: cfg.estimator,
+            rate,
+            lambda,
+            excitation: vec![0.0; n * n],
             arx,
             from_command: plant.from_command,
             est,
@@ -155,7 +188,7 @@ impl LoopAdapter {
             ys: vec![],
             ya: vec![],
             largest: 0.0,
-            block: Block::default(),
+            block: Block::of(rate.decimate),
             missing: Missing::default(),
             rows: vec![],
             applied_theta: None,
@@ -174,18 +207,19 @@ impl LoopAdapter {
     /// instruments, not the regressors: measurement noise makes Σφφᵀ grow without telling
     /// anything of the plant (a vehicle holding depth "excites" θ[k] with its sensor noise),
     /// and the IV's own covariance is unreliable where the instruments hardly correlate
-    /// with the regressors; the auxiliary outputs hold no measurement noise. Without
+    /// with the regressors; the auxiliary outputs hold no measurement noise. The same
+    /// instruments whichever estimator runs: with RLS, too, sensor noise is no excitation. Without
     /// excitation it returns to the prior's (±50 % on T, more on pitch's
     /// K = Σb/(1 + a1 + a2)). Collinear regressors (θ[k], θ[k−1] at 5 Hz) leave single ARX
     /// coefficients undetermined while the continuous parameters are known: the test asks
     /// for what the design needs.
     pub(super) fn relative_std_err(&self) -> f64 {
-        let Some((_, grad)) = continuous_gradient(&self.arx, &self.theta0, H) else {
+        let Some((_, grad)) = continuous_gradient(&self.arx, &self.theta0, self.rate.h) else {
             return f64::INFINITY;
         };
         let n = self.est.len();
         let nd = n - usize::from(self.arx.offset);
-        let r = self.est.instrument_information();
+        let r = &self.excitation;
         let last = n * n - 1;
         let rd = |a: usize, b: usize| {
             let v = r[a * n + b];
@@ -224,7 +258,7 @@ impl LoopAdapter {
     /// The current estimate's continuous parameters in the order of the parameter names
     /// (unprojected); None without a stable continuous counterpart.
     pub(super) fn continuous_estimate(&self) -> Option<Vec<f64>> {
-        let raw = continuous_values(&self.arx, self.est.theta(), H)?;
+        let raw = continuous_values(&self.arx, self.est.theta(), self.rate.h)?;
         Some(self.lp.continuous_order().iter().map(|&i| raw[i]).collect())
     }
 
@@ -273,7 +307,7 @@ impl LoopAdapter {
         ))
     }
 
-    /// Accumulates a control-rate sample; every DECIMATE-th one makes a 5 Hz row.
+    /// Accumulates a control-rate sample; every block of them makes a row.
     pub(super) fn observe(&mut self, s: &Sample) {
         let sig = self.signals(s);
         let (x, y) = (sig.input, sig.output);
@@ -297,16 +331,28 @@ impl LoopAdapter {
         }
         let k = self.xs.len() - 2;
         let phi = self.arx.regressors(&self.xs, &self.ys, k);
-        match &self.instruments {
-            Some(iv) => {
-                let zeta = iv.regressors(&self.xs, &self.ya, k - lag);
-                self.est.update_iv(&phi, &zeta, y);
-            }
-            None => {
-                self.est.update(&phi, y);
+        let zeta = self.instruments.regressors(&self.xs, &self.ya, k - lag);
+        self.learn(&phi, &zeta, y);
+        self.rows.push(Row { phi, y });
+    }
+
+    /// One row into the estimator (IV with the instruments `zeta`, or RLS), and the
+    /// instruments' information when the row was used.
+    fn learn(&mut self, phi: &[f64], zeta: &[f64], y: f64) {
+        let used = match self.estimator {
+            OnlineEstimator::Iv => self.est.update_iv(phi, zeta, y),
+            OnlineEstimator::Rls => self.est.update(phi, y),
+        };
+        if !used {
+            return;
+        }
+        let n = zeta.len();
+        for a in 0..n {
+            for b in 0..n {
+                let r = &mut self.excitation[a * n + b];
+                *r = self.lambda * *r + zeta[a] * zeta[b];
             }
         }
-        self.rows.push(Row { phi, y });
     }
 
     /// The samples a row and its instruments need: the model's order, one for the target,
@@ -327,7 +373,7 @@ impl LoopAdapter {
             let k = self.ys.len() - 1;
             let v = self
                 .arx
-                .next_output(self.est.theta(), &self.xs, &self.ya, k, H);
+                .next_output(self.est.theta(), &self.xs, &self.ya, k, self.rate.h);
             if diverged(v, self.largest) {
                 y
             } else {
@@ -362,6 +408,26 @@ impl LoopAdapter {
         ss / self.rows.len() as f64
     }
 
+    /// The probation of the update whose model is ARX `theta`: this period's prediction error
+    /// over the one at the update; failed beyond `revert_ratio`, and failed when the period
+    /// made no row (its signals missing): an update that cannot be checked does not stay.
+    pub(super) fn probation(&self, theta: &[f64], revert_ratio: f64) -> Probation {
+        let ratio = self.prediction_error(theta) / self.baseline;
+        let failed = if self.rows.is_empty() {
+            Some(format!(
+                "probation: the {} loop made no row in this period to check the update on (signals missing): the last good gains restored",
+                self.lp.name()
+            ))
+        } else if ratio > revert_ratio {
+            Some(format!(
+                "prediction error {ratio:.1}× the one at the update (> {revert_ratio:.1}×): the last good gains restored"
+            ))
+        } else {
+            None
+        };
+        Probation { ratio, failed }
+    }
+
     /// Puts the current estimate on probation with `good`, the set flown before it: its
     /// prediction error now is the baseline the next period is held to.
     pub(super) fn start_probation(&mut self, good: GainSet) {
@@ -390,41 +456,61 @@ mod tests {
     /// covariance σ²(P0⁻¹ + Σζζᵀ)⁻¹ by matrix inverse with the offset's prior made vague
     /// (1e12 × its own: the offset left free), and the gradients of T = −h/ln(−a1_z),
     /// K = b1_z/(1 + a1_z) written out by hand.
-    #[test]
-    fn the_excitation_measure_is_the_relative_standard_error_of_k_and_t() {
-        use rand::SeedableRng;
-        use rand_distr::{Distribution, Normal};
-        let heading = Adapted::Heading.arx();
-        let (k0, t0) = (0.5, 3.0);
+    /// A heading loop's estimator over the plant K/(s(1 + sT)) with `k0`, `t0`, its equation
+    /// noise `noise_var`, λ = 1, at 20 Hz.
+    fn heading(k0: f64, t0: f64, noise_var: f64, estimator: OnlineEstimator) -> LoopAdapter {
+        let rate = RowRate::of(0.05);
         let Prior {
             theta: theta0,
             variance: p0,
-        } = arx_prior(Adapted::Heading, &[k0, t0], 0.05);
-        let noise_var = 2e-7;
+        } = arx_prior(Adapted::Heading, &[k0, t0], 0.05, rate.h);
         let p0: Vec<f64> = p0.iter().map(|v| v / noise_var).collect();
         let est = RecursiveEstimator::new(&theta0, &p0, 1.0, Forgetting::Regularised).unwrap();
-        let mut l = LoopAdapter {
+        let arx = Adapted::Heading.arx();
+        let n = theta0.len();
+        LoopAdapter {
             lp: Adapted::Heading,
-            instruments: None,
+            instruments: Arx {
+                delay: arx.delay + 1,
+                ..arx.clone()
+            },
+            estimator,
+            rate,
+            lambda: 1.0,
+            excitation: vec![0.0; n * n],
             from_command: false,
-            arx: heading,
+            arx,
             est,
-            p0: p0.clone(),
+            p0,
             noise_var,
-            theta0: theta0.clone(),
+            theta0,
             omega: 0.3,
             nominal: vec![k0, t0],
             xs: vec![],
             ys: vec![],
             ya: vec![],
             largest: 0.0,
-            block: Block::default(),
+            block: Block::of(rate.decimate),
             missing: Missing::default(),
             rows: vec![],
             applied_theta: None,
             baseline: f64::NAN,
             probation: None,
-        };
+        }
+    }
+
+    /// The excitation measure against an independent computation: the full posterior
+    /// covariance σ²(P0⁻¹ + Σζζᵀ)⁻¹ by matrix inverse with the offset's prior made vague
+    /// (1e12 × its own: the offset left free), and the gradients of T = −h/ln(−a1_z),
+    /// K = b1_z/(1 + a1_z) written out by hand.
+    #[test]
+    fn the_excitation_measure_is_the_relative_standard_error_of_k_and_t() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let (k0, t0) = (0.5, 3.0);
+        let noise_var = 2e-7;
+        let mut l = heading(k0, t0, noise_var, OnlineEstimator::Iv);
+        let (theta0, p0) = (l.theta0.clone(), l.p0.clone());
         let before = l.relative_std_err();
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
         let g = Normal::new(0.0, 1.0).unwrap();
@@ -436,7 +522,7 @@ mod tests {
                 0.01 + 0.004 * g.sample(&mut rng),
                 1.0,
             ];
-            l.est.update_iv(&z, &z, 0.0);
+            l.learn(&z, &z, 0.0);
             let v = DVector::from_row_slice(&z);
             r += &v * v.transpose();
         }
@@ -446,7 +532,7 @@ mod tests {
         }
         prior[(2, 2)] /= 1e12;
         let cov = (prior + r).try_inverse().unwrap() * noise_var;
-        let (a, b, h) = (theta0[0], theta0[1], H);
+        let (a, b, h) = (theta0[0], theta0[1], l.rate.h);
         let ln = (-a).ln();
         let t = -h / ln;
         let k = b / (1.0 + a);
@@ -464,9 +550,83 @@ mod tests {
         assert!(before > 0.4 && got < 0.5 * before, "{before} → {got}");
     }
 
+    /// Sensor noise is no excitation, whichever estimator runs: a heading loop held at a trim
+    /// (rudder 0.01 rad, yaw rate 0.005 rad/s) with only the gyro's noise on its output for
+    /// 20 minutes. Its regressors' Σφφᵀ grows with that noise (1.2e-3 rad/s, equation noise
+    /// 1e-6 (rad/s)²: with it as information, K and T would be known to about ±1 %); the
+    /// instruments, from the auxiliary model, hold none, so the measure stays at the prior's
+    /// (±50 % on T) for RLS as for IV.
+    #[test]
+    fn sensor_noise_alone_is_no_excitation_for_rls_either() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        for estimator in [OnlineEstimator::Rls, OnlineEstimator::Iv] {
+            let mut l = heading(0.5, 3.0, 1e-6, estimator);
+            let prior = l.relative_std_err();
+            let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(5);
+            let gyro = Normal::new(0.0, 1.2e-3).unwrap();
+            for _ in 0..20 * 60 * 20 {
+                let s = Sample {
+                    u: 1.5,
+                    theta: 0.0,
+                    r: 0.005 + gyro.sample(&mut rng),
+                    rpm_cmd: 750.0,
+                    rpm: 750.0,
+                    elevator: 0.0,
+                    rudder: 0.01,
+                };
+                l.observe(&s);
+            }
+            let after = l.relative_std_err();
+            assert!(l.est.updates() > 5000, "{estimator:?}");
+            assert!(prior > 0.4, "{estimator:?}: prior {prior}");
+            assert!(
+                after > 0.9 * prior,
+                "{estimator:?}: the noise counted as excitation: ±{:.1} % (prior ±{:.1} %)",
+                100.0 * after,
+                100.0 * prior
+            );
+        }
+    }
+
+    /// The probation of an update against an independent judgement: a period whose rows the
+    /// model predicts as at the update passes; one with twice the error passes under a ratio of
+    /// 4 and fails under 1.5; a period with no row at all (every signal missing) fails, saying
+    /// so, where a NaN ratio would never exceed the threshold.
+    #[test]
+    fn an_update_no_row_can_check_does_not_pass_its_probation() {
+        let mut l = heading(0.5, 3.0, 1e-6, OnlineEstimator::Iv);
+        let th = l.theta0.clone();
+        l.baseline = 1e-6;
+        let empty = l.probation(&th, 4.0);
+        assert!(empty.ratio.is_nan());
+        let why = empty.failed.expect("no rows: failed");
+        assert!(
+            why.starts_with("probation: the heading loop made no row in this period"),
+            "{why}"
+        );
+        // Rows with residuals ±√2e-6: twice the baseline variance.
+        for sign in [1.0, -1.0] {
+            let phi = vec![-0.01, 0.01, 1.0];
+            let p: f64 = phi.iter().zip(&th).map(|(a, b)| a * b).sum();
+            l.rows.push(Row {
+                phi,
+                y: p + sign * 2e-6f64.sqrt(),
+            });
+        }
+        let twice = l.probation(&th, 4.0);
+        assert!((twice.ratio - 2.0).abs() < 1e-9, "{}", twice.ratio);
+        assert_eq!(twice.failed, None);
+        assert!(l
+            .probation(&th, 1.5)
+            .failed
+            .unwrap()
+            .starts_with("prediction error 2.0×"));
+    }
+
     #[test]
     fn a_block_of_four_samples_makes_one_row_of_their_means() {
-        let mut b = Block::default();
+        let mut b = Block::of(4);
         let s = |v: f64| Signals {
             input: v,
             output: 10.0 * v,
@@ -475,6 +635,6 @@ mod tests {
         assert_eq!(b.add(s(2.0)), None);
         assert_eq!(b.add(s(3.0)), None);
         assert_eq!(b.add(s(6.0)), Some(s(3.0)));
-        assert_eq!(b, Block::default());
+        assert_eq!(b, Block::of(4));
     }
 }

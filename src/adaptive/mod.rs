@@ -3,16 +3,22 @@
 //! of docs/method.md §3.3, at 5 Hz, on the signals the offline plant was fitted on); every
 //! `period_s` each loop's gains are redesigned from the current estimate by the same pole
 //! placement at the same ω as the offline design, and applied only when every safeguard holds:
-//! 1. persistent excitation: a covariance test, every continuous parameter the design uses
-//!    known to `max_relative_std_err` (1σ, relative), and no missing signal;
+//! 1. persistent excitation: a covariance test on noise-free instruments, every continuous
+//!    parameter the design uses known to `max_relative_std_err` (1σ, relative), and no missing
+//!    signal;
 //! 2. the estimate has a stable continuous counterpart, projected into ±`bound_fraction` of
 //!    the offline plant (signs fixed);
-//! 3. each gain moves by at most `max_gain_change` (relative) per update;
+//! 3. each gain moves by at most `max_gain_change` (relative, < 1) per update, the setpoint
+//!    weight alike;
 //! 4. the rate-limited set keeps the spec's margins (gain and phase) on the estimated plant
-//!    (and, for pitch, the depth loop over it);
+//!    (and, for pitch, the depth loop over it), or, when the flown set is already below them,
+//!    is not worse than it and not below the floor set when that excuse first fired;
 //! 5. an applied set is on probation for one period: when the prediction error of the model it
-//!    was designed on grows beyond `revert_ratio` × its value at the update, the last good set
-//!    is restored.
+//!    was designed on grows beyond `revert_ratio` × its value at the update, or the period gave
+//!    no data to judge it on, the last good set is restored.
+//!
+//! The 5 Hz rows are block means of the control-rate samples: the run loop gives the control
+//! period ([`OnlineTuner::start`]), the block length and the row period h follow from it.
 //!
 //! Every decision is a [`Decision`], published on `/lolo_id/adaptive`. The [`Adapter`] is the
 //! simulator's [`OnlineTuner`].
@@ -37,47 +43,69 @@ pub use summary::summary;
 pub use crate::sim::{Decision, Outcome};
 
 use estimator::LoopAdapter;
-use model::Adapted;
+use model::{Adapted, RowRate};
+use safeguards::{Candidate, MarginFloor};
 
 use crate::base::Loop;
 use crate::control::GainSet;
 use crate::sim::{OnlineTuner, Sample, TunerStep};
-use crate::tune::plants::Plants;
-use crate::tune::spec::Spec;
 use crate::tune::TuneResult;
 
 /// The adapter: one estimator per adapted loop and the gain set flown.
 #[derive(Debug, Clone)]
 pub struct Adapter {
     cfg: AdaptiveConfig,
-    spec: Spec,
-    plants: Plants,
+    /// The offline design: its spec, plants and each loop's ω.
+    tuned: TuneResult,
+    /// Each loop's equation-noise variance at 5 Hz (see [`Adapter::new`]).
+    noise: BTreeMap<Loop, f64>,
     loops: Vec<LoopAdapter>,
     /// The gains flown.
     current: GainSet,
     next_s: f64,
     /// Why the adapter cannot run at all (then it flies the fixed gains and says so).
     disabled: Option<String>,
+    /// Each checked loop's margin floor while it flies an excused set (safeguard 4).
+    floors: BTreeMap<Loop, MarginFloor>,
 }
 
 impl Adapter {
-    /// An adapter over the offline design `tuned` (its plants, actuators, limits and each
-    /// loop's ω) flying `fixed` first. A loop without an offline plant or design is not
+    /// An adapter over the offline design `tuned` (its spec, plants, actuators, limits and
+    /// each loop's ω) flying `fixed` first. A loop without an offline plant or design is not
     /// adapted (its decisions say why).
     /// `noise` gives each loop's equation-noise variance at 5 Hz (the offline ARX model's
     /// residual variance): the prior covariance is stated in those units, so that the estimator
     /// weighs data against the prior as a Bayesian update would (σ² = 1 otherwise).
+    /// Its estimators are set for a 20 Hz control rate until the run loop gives the plan's
+    /// ([`OnlineTuner::start`]).
     pub fn new(
         cfg: AdaptiveConfig,
         tuned: &TuneResult,
         fixed: &GainSet,
         noise: &BTreeMap<Loop, f64>,
     ) -> Adapter {
+        let mut a = Adapter {
+            next_s: cfg.period_s,
+            cfg,
+            tuned: tuned.clone(),
+            noise: noise.clone(),
+            loops: vec![],
+            current: fixed.clone(),
+            disabled: None,
+            floors: BTreeMap::new(),
+        };
+        a.build_loops(RowRate::of(1.0 / 20.0));
+        a
+    }
+
+    /// One estimator per configured loop, its rows at `rate`; the adapter disabled when no loop
+    /// can be adapted.
+    fn build_loops(&mut self, rate: RowRate) {
         let mut loops = vec![];
         let mut why = vec![];
-        for &lp in &cfg.loops {
+        for &lp in &self.cfg.loops {
             let built = match Adapted::of(lp) {
-                Some(a) => LoopAdapter::new(a, &cfg, tuned, noise),
+                Some(a) => LoopAdapter::new(a, &self.cfg, &self.tuned, &self.noise, rate),
                 None => Err(format!("no loop named {lp}")),
             };
             match built {
@@ -85,21 +113,13 @@ impl Adapter {
                 Err(e) => why.push(e),
             }
         }
-        let disabled = (loops.is_empty()).then(|| {
+        self.disabled = (loops.is_empty()).then(|| {
             format!(
                 "no loop can be adapted ({}): the fixed gains are flown",
                 why.join("; ")
             )
         });
-        Adapter {
-            next_s: cfg.period_s,
-            cfg,
-            spec: tuned.spec.clone(),
-            plants: tuned.plants.clone(),
-            loops,
-            current: fixed.clone(),
-            disabled,
-        }
+        self.loops = loops;
     }
 
     /// The gains flown.
@@ -119,9 +139,15 @@ impl Adapter {
             return d;
         }
         match self.candidate(i, &mut d) {
-            Ok(set) => {
+            Ok(Candidate { set, floors }) => {
                 let good = std::mem::replace(&mut self.current, set);
                 self.loops[i].start_probation(good);
+                for (c, floor) in floors {
+                    match floor {
+                        Some(f) => self.floors.insert(c, f),
+                        None => self.floors.remove(&c),
+                    };
+                }
                 d.outcome = Outcome::Applied;
                 d.gains = *self.current.loop_gains(self.loops[i].lp.key());
             }
@@ -149,8 +175,8 @@ impl Adapter {
     }
 
     /// Safeguard 5, the probation: the last update's model against this period's data. When
-    /// its prediction error grew beyond `revert_ratio` × the one at the update, the last good
-    /// gains are restored and `d` says so (true).
+    /// its prediction error grew beyond `revert_ratio` × the one at the update, or the period
+    /// gave no row to judge it on, the last good gains are restored and `d` says so (true).
     fn reverted(&mut self, i: usize, d: &mut Decision) -> bool {
         let (Some(good), Some(th)) = (
             self.loops[i].probation.take(),
@@ -159,19 +185,16 @@ impl Adapter {
             return false;
         };
         let l = &self.loops[i];
-        let ratio = l.prediction_error(&th) / l.baseline;
-        d.prediction_error_ratio = ratio;
-        if !(ratio > self.cfg.revert_ratio) {
+        let probation = l.probation(&th, self.cfg.revert_ratio);
+        d.prediction_error_ratio = probation.ratio;
+        let Some(why) = probation.failed else {
             return false;
-        }
+        };
         let lp = l.lp;
         self.restore(lp, &good);
         d.outcome = Outcome::Reverted;
         d.gains = *self.current.loop_gains(lp.key());
-        d.reason = format!(
-            "prediction error {ratio:.1}× the one at the update (> {:.1}×): the last good gains restored",
-            self.cfg.revert_ratio
-        );
+        d.reason = why;
         self.loops[i].applied_theta = None;
         true
     }
@@ -186,6 +209,12 @@ impl Adapter {
 }
 
 impl OnlineTuner for Adapter {
+    /// The rows' block length and period from the control period (5 Hz rows, as the offline
+    /// models): the estimators start again from the offline plant at that rate.
+    fn start(&mut self, control_period_s: f64) {
+        self.build_loops(RowRate::of(control_period_s));
+    }
+
     /// One control step's sample at `t_s`; at each period's end, the decisions, and the new
     /// gain set when one was applied or restored.
     fn step(&mut self, t_s: f64, s: &Sample) -> TunerStep {

@@ -7,8 +7,35 @@ use crate::ident::estimate::loop_structures;
 use crate::ident::structures::Arx;
 use crate::tune::plants::Plants;
 
-/// The h of the 5 Hz rows at a 20 Hz control rate, s.
-pub(super) const H: f64 = 0.2;
+/// The period of the offline loop models' rows, s (5 Hz: docs/method.md §3.3).
+pub(super) const MODEL_PERIOD_S: f64 = 0.2;
+
+/// How the control-rate samples make the estimators' rows: block means of `decimate` samples
+/// (an anti-alias filter), one row every `h` s, as near the offline models' 5 Hz as the control
+/// rate allows (20 Hz: 4 samples; 10 Hz: 2; 50 Hz: 10; 1 Hz: 1, h = 1 s).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct RowRate {
+    pub decimate: usize,
+    /// The row period, s.
+    pub h: f64,
+}
+
+impl RowRate {
+    /// The rows at the control period `control_period_s` (s, > 0).
+    pub(super) fn of(control_period_s: f64) -> RowRate {
+        let decimate = (MODEL_PERIOD_S / control_period_s).round().max(1.0) as usize;
+        RowRate {
+            decimate,
+            h: decimate as f64 * control_period_s,
+        }
+    }
+
+    /// The forgetting factor per row for `lambda` per 5 Hz row: the same memory in seconds,
+    /// λ^(h/0.2).
+    pub(super) fn forgetting(&self, lambda: f64) -> f64 {
+        lambda.powf(self.h / MODEL_PERIOD_S)
+    }
+}
 
 /// The loops the adapter adapts: the speed loop, the depth cascade's inner pitch loop and the
 /// heading loop (the depth loop over pitch is checked, not adapted).
@@ -128,9 +155,9 @@ pub(super) struct Prior {
     pub variance: Vec<f64>,
 }
 
-/// ARX θ0 at h from continuous parameters (the offset starts at 0), with its prior σ: ±50 %
-/// on the dynamics, `scale`/20 on the offset.
-pub(super) fn arx_prior(lp: Adapted, c: &[f64], scale: f64) -> Prior {
+/// ARX θ0 at the row period `h` (s) from continuous parameters (the offset starts at 0), with
+/// its prior σ: ±50 % on the dynamics, `scale`/20 on the offset.
+pub(super) fn arx_prior(lp: Adapted, c: &[f64], scale: f64, h: f64) -> Prior {
     let (theta, mut sd): (Vec<f64>, Vec<f64>) = match lp {
         Adapted::Pitch => {
             // K/(1 + a1 s + a2 s²): z² − 2e^{σh}cos(ωh) z + e^{2σh}, B = K·(1 + a1_z + a2_z)
@@ -139,12 +166,12 @@ pub(super) fn arx_prior(lp: Adapted, c: &[f64], scale: f64) -> Prior {
             let (sr, disc) = (-a1 / (2.0 * a2), a1 * a1 - 4.0 * a2);
             let (a1z, a2z) = if disc >= 0.0 {
                 let d = disc.sqrt() / (2.0 * a2);
-                let (z1, z2) = ((H * (sr + d)).exp(), (H * (sr - d)).exp());
+                let (z1, z2) = ((h * (sr + d)).exp(), (h * (sr - d)).exp());
                 (-(z1 + z2), z1 * z2)
             } else {
                 let w = (-disc).sqrt() / (2.0 * a2);
-                let m = (H * sr).exp();
-                (-2.0 * m * (w * H).cos(), m * m)
+                let m = (h * sr).exp();
+                (-2.0 * m * (w * h).cos(), m * m)
             };
             let b = k * (1.0 + a1z + a2z) / 2.0;
             let th = vec![a1z, a2z, b, b];
@@ -152,7 +179,7 @@ pub(super) fn arx_prior(lp: Adapted, c: &[f64], scale: f64) -> Prior {
             (th, sd)
         }
         Adapted::Speed | Adapted::Heading => {
-            let z = (-H / c[1]).exp();
+            let z = (-h / c[1]).exp();
             let th = vec![-z, c[0] * (1.0 - z)];
             let sd = vec![0.5 * (1.0 - z) + 1e-6, 0.5 * th[1].abs() + 1e-12];
             (th, sd)
@@ -224,6 +251,28 @@ pub(super) fn with_plant(plants: &Plants, lp: Adapted, c: &[f64]) -> Plants {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rows_are_as_near_5_hz_as_the_control_rate_allows() {
+        for (rate_hz, decimate, h) in [
+            (20.0, 4, 0.2),
+            (10.0, 2, 0.2),
+            (50.0, 10, 0.2),
+            (200.0, 40, 0.2),
+            (1.0, 1, 1.0),
+            (4.0, 1, 0.25),
+            (12.0, 2, 1.0 / 6.0),
+        ] {
+            let r = RowRate::of(1.0 / rate_hz);
+            assert_eq!(r.decimate, decimate, "{rate_hz} Hz");
+            assert!((r.h - h).abs() < 1e-12, "{rate_hz} Hz: h {}", r.h);
+        }
+        // The memory in seconds is kept: 1500 rows at 5 Hz, 300 at 1 Hz.
+        let lambda = 1.0 - 1.0 / 1500.0;
+        let at_1_hz = RowRate::of(1.0).forgetting(lambda);
+        assert!((lambda.powi(1500) - at_1_hz.powi(300)).abs() < 1e-12);
+        assert!((RowRate::of(0.05).forgetting(lambda) - lambda).abs() < 1e-15);
+    }
 
     #[test]
     fn projection_keeps_the_bounds() {

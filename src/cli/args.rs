@@ -96,6 +96,10 @@ pub struct RecordArgs {
     /// bound_fraction, max_gain_change, revert_ratio, loops, estimator = "iv" | "rls")
     #[arg(long, value_name = "FILE", requires = "adaptive")]
     adaptive_config: Option<PathBuf>,
+    /// The design spec (TOML) the adaptive controller redesigns to: the file `fit` took for the
+    /// flown gains (its margins, ω rules, ζ, α); default: the default spec
+    #[arg(long, value_name = "FILE", requires = "adaptive")]
+    spec: Option<PathBuf>,
 }
 
 impl RecordArgs {
@@ -111,6 +115,7 @@ impl RecordArgs {
             adaptive: self.adaptive,
             dither: self.dither,
             adaptive_config: self.adaptive_config,
+            spec: self.spec,
         }
     }
 }

@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use super::dataset::{Annotation, Dataset, Signal};
 use super::error::IdentError;
-use crate::base::ManeuverKind;
+use crate::base::{propellers, ManeuverKind};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Segment {
@@ -46,10 +46,12 @@ fn excited_input(ds: &Dataset, kind: ManeuverKind) -> Option<Vec<f64>> {
         ManeuverKind::Speed => {
             let a = g(Signal::N1Cmd)?;
             // A single-propeller vehicle has no n2: its one propeller command is the input.
-            Some(match g(Signal::N2Cmd) {
-                Some(b) => a.iter().zip(b).map(|(a, b)| 0.5 * (a + b)).collect(),
-                None => a.to_vec(),
-            })
+            let b = g(Signal::N2Cmd);
+            Some(
+                (0..a.len())
+                    .map(|k| propellers::mean(a[k], b.map(|b| b[k])))
+                    .collect(),
+            )
         }
         ManeuverKind::Differential => {
             let (a, b) = (g(Signal::N1Cmd)?, g(Signal::N2Cmd)?);

@@ -9,7 +9,7 @@ use super::plan::{Guards, Maneuver, Plan};
 use super::signal::SignalGenerator;
 use super::tuner::{Decision, OnlineTuner, Sample};
 use super::SimError;
-use crate::base::ManeuverKind;
+use crate::base::{propellers, ManeuverKind};
 use crate::control::{Autopilot, Feedback, GainSet, References};
 use crate::vehicle::dynamics::{ix, FinDelay};
 use crate::vehicle::sensors::{
@@ -245,14 +245,19 @@ impl<'c> Flight<'c> {
             n2_rpm: plan.initial.rpm,
             ..Command::default()
         };
+        let dt_ctrl = every.control as f64 * h;
+        let mut tuner = cfg.adaptive.clone();
+        if let Some(t) = tuner.as_mut() {
+            t.start(dt_ctrl);
+        }
         Ok(Flight {
             cfg,
-            dt_ctrl: every.control as f64 * h,
+            dt_ctrl,
             every,
             h,
             vehicle: v,
             changes: cfg.changes.iter().peekable(),
-            tuner: cfg.adaptive.clone(),
+            tuner,
             sensors,
             x,
             step: 0,
@@ -460,7 +465,8 @@ impl<'c> Flight<'c> {
         let Some(tuner) = self.tuner.as_mut() else {
             return Ok(());
         };
-        let sample = tuner_sample(fb, &self.cmd, self.actuators.as_ref());
+        let two = self.vehicle.params.propeller.count >= 2;
+        let sample = tuner_sample(fb, &self.cmd, self.actuators.as_ref(), two);
         let out = tuner.step(t_s + self.dt_ctrl, &sample);
         for dec in &out.decisions {
             sink.record(t, Event::Adaptive(dec))?;
@@ -581,15 +587,25 @@ fn on_the_wire(mut c: Command) -> Command {
 }
 
 /// The tuner's sample: the navigation's speed, pitch and yaw rate, the commanded propeller
-/// speed, and the drivers' last report (NaN without one).
-fn tuner_sample(fb: &Feedback, cmd: &Command, actuators: Option<&ActuatorFeedback>) -> Sample {
+/// speed, and the drivers' last report (NaN without one). The propeller speeds are the ones
+/// the offline models take (`base::propellers::mean`): a vehicle without thruster 2 (`two`
+/// false; its log has no thruster-2 topics) has its one propeller's.
+fn tuner_sample(
+    fb: &Feedback,
+    cmd: &Command,
+    actuators: Option<&ActuatorFeedback>,
+    two: bool,
+) -> Sample {
     let act = |f: fn(&ActuatorFeedback) -> f64| actuators.map_or(f64::NAN, f);
+    let n2 = |n: f64| two.then_some(n);
     Sample {
         u: fb.u,
         theta: fb.theta,
         r: fb.r,
-        rpm_cmd: 0.5 * (cmd.n1_rpm + cmd.n2_rpm),
-        rpm: act(|a| 0.5 * f64::from(a.n1_rpm + a.n2_rpm)),
+        rpm_cmd: propellers::mean(cmd.n1_rpm, n2(cmd.n2_rpm)),
+        rpm: actuators.map_or(f64::NAN, |a| {
+            propellers::mean(f64::from(a.n1_rpm), n2(f64::from(a.n2_rpm)))
+        }),
         elevator: act(|a| a.elevator_rad),
         rudder: act(|a| a.rudder_rad),
     }

@@ -14,9 +14,10 @@ pub struct Sample {
     pub u: f64,
     pub theta: f64,
     pub r: f64,
-    /// The propellers' mean commanded speed, RPM.
+    /// The propellers' commanded speed as the models take it (`base::propellers::mean`: a
+    /// single propeller's own), RPM.
     pub rpm_cmd: f64,
-    /// The propellers' mean measured speed (driver feedback), RPM.
+    /// The propellers' measured speed (driver feedback) as the models take it, RPM.
     pub rpm: f64,
     /// The measured fin angles (driver feedback), rad.
     pub elevator: f64,
@@ -77,6 +78,9 @@ pub struct TunerStep {
 /// An online tuner: it watches the vehicle fly and retunes the autopilot as it goes. The run
 /// loop calls [`OnlineTuner::step`] once per control step, after the command is written.
 pub trait OnlineTuner: std::fmt::Debug + Send {
+    /// Called once before the first step with the control period the run flies (s: the
+    /// plan's control rate, 1–200 Hz, on the integration grid); the samples come at that period.
+    fn start(&mut self, control_period_s: f64);
     /// One control step's sample at `t_s` (s since the start of the run).
     fn step(&mut self, t_s: f64, sample: &Sample) -> TunerStep;
     /// The gains flown.

@@ -15,7 +15,7 @@ use lolo_id::record::{record, RecordOptions, RecordSummary};
 use crate::common::{run, tmp};
 
 /// The nominal vehicle's autotune log and its models file (recorded and estimated once).
-fn nominal_models() -> PathBuf {
+pub(crate) fn nominal_models() -> PathBuf {
     static MODELS: OnceLock<PathBuf> = OnceLock::new();
     MODELS
         .get_or_init(|| autotune_models(&tmp("adaptive-nominal"), "nominal"))
@@ -24,7 +24,7 @@ fn nominal_models() -> PathBuf {
 
 /// A scenario's autotune log recorded into `dir` and its offline models estimated (through the
 /// binary, as a user does); the models file.
-fn autotune_models(dir: &std::path::Path, scenario: &str) -> PathBuf {
+pub(crate) fn autotune_models(dir: &std::path::Path, scenario: &str) -> PathBuf {
     let log = dir.join("autotune.mcap");
     let models = dir.join("models.json");
     let (ok, _, err) = run(&[
@@ -64,7 +64,10 @@ fn transect() -> &'static (PathBuf, RecordSummary) {
 }
 
 /// A loop's decisions in a run.
-fn of_loop<'a>(s: &'a RecordSummary, name: &str) -> Vec<&'a lolo_id::adaptive::Decision> {
+pub(crate) fn of_loop<'a>(
+    s: &'a RecordSummary,
+    name: &str,
+) -> Vec<&'a lolo_id::adaptive::Decision> {
     s.run
         .decisions
         .iter()
@@ -83,16 +86,13 @@ fn noise_with(path: &std::path::Path, line: &str) -> PathBuf {
     path.to_path_buf()
 }
 
-fn relative_change(a: &PidGains, b: &PidGains) -> f64 {
-    [(a.kp, b.kp), (a.ki, b.ki), (a.kd, b.kd)]
+/// The largest change of K_p, K_i, K_d from `from` to `to`, relative to `from` (the flown
+/// gains: what the rate limit bounds); a gain at 0 that stays there has not changed, one that
+/// leaves 0 has changed infinitely.
+pub(crate) fn relative_change(from: &PidGains, to: &PidGains) -> f64 {
+    [(from.kp, to.kp), (from.ki, to.ki), (from.kd, to.kd)]
         .iter()
-        .map(|(x, y)| {
-            if *x == 0.0 && *y == 0.0 {
-                0.0
-            } else {
-                (x - y).abs() / x.abs().max(y.abs())
-            }
-        })
+        .map(|(x, y)| if x == y { 0.0 } else { (x - y).abs() / x.abs() })
         .fold(0.0, f64::max)
 }
 
@@ -251,19 +251,31 @@ fn an_excited_run_applies_checked_rate_limited_updates() {
         );
         assert!(d.relative_std_err <= 0.1, "{d:?}");
     }
-    // Consecutive gains of a loop differ by at most the rate limit.
+    // An update moves each gain by at most the rate limit, 20 % of the flown gain, and the
+    // setpoint weight by at most 0.2 × max(|b|, 1); a revert restores the set before it.
+    let mut updates = 0;
     for name in ["speed", "pitch", "heading"] {
-        let g: Vec<&PidGains> = s
-            .run
-            .decisions
-            .iter()
-            .filter(|d| d.loop_name.as_str() == name)
-            .map(|d| &d.gains)
-            .collect();
-        for w in g.windows(2) {
-            assert!(relative_change(w[0], w[1]) <= 0.2 + 1e-9, "{name}: {:?}", w);
+        let of = of_loop(&s, name);
+        for w in of.windows(2) {
+            let (flown, next) = (&w[0].gains, &w[1].gains);
+            if w[1].outcome == Outcome::Reverted {
+                continue;
+            }
+            updates += usize::from(w[1].outcome == Outcome::Applied);
+            assert!(
+                relative_change(flown, next) <= 0.2 + 1e-9,
+                "{name}: {:?}",
+                w
+            );
+            let b = flown.setpoint_weight;
+            assert!(
+                (next.setpoint_weight - b).abs() <= 0.2 * b.abs().max(1.0) + 1e-9,
+                "{name}: {:?}",
+                w
+            );
         }
     }
+    assert!(updates >= 10, "{updates} updates");
 }
 
 /// Evaluation case 5: a payload released and fin lift lost during the transect, flown
@@ -471,6 +483,14 @@ fn record_refuses_adaptive_settings_it_cannot_run_with() {
     let models = nominal_models();
     for (text, says) in [
         ("revert_ratio = 0.5\n", "`revert_ratio` must be > 1"),
+        (
+            "max_gain_change = 1.5\n",
+            "`max_gain_change` must be in (0, 1)",
+        ),
+        (
+            "max_gain_change = 1.0\n",
+            "`max_gain_change` must be in (0, 1)",
+        ),
         ("lambda = 1.5\n", "`lambda` must be in (0, 1]"),
         ("loops = [\"roll\"]\n", "no loop named roll"),
         ("estimator = \"lms\"\n", "not valid"),

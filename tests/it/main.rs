@@ -19,6 +19,7 @@ mod recursive;
 mod report;
 mod ros1_bags;
 mod ros2_bags;
+mod safeguards;
 mod sqlite_bags;
 mod stages;
 mod survey;

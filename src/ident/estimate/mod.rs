@@ -21,7 +21,7 @@ pub use linearise::loop_structures;
 use selection::select_terms;
 pub use selection::PARSIMONY_POINTS;
 
-use crate::base::ManeuverKind;
+use crate::base::{propellers, ManeuverKind};
 use crate::ident::dataset::{Dataset, Signal};
 use crate::ident::models::{ModelEstimate, Models, Observed, MODELS_FORMAT_VERSION};
 use crate::ident::segment::Segments;
@@ -139,7 +139,8 @@ fn with_one_propeller(ds: &Dataset) -> Dataset {
     let mut d = ds.clone();
     for (from, to) in [(Signal::N1, Signal::N2), (Signal::N1Cmd, Signal::N2Cmd)] {
         if let Some(v) = ds.get(from) {
-            d.signals.insert(to, v.to_vec());
+            let n2 = v.iter().map(|&n1| propellers::second(n1, None)).collect();
+            d.signals.insert(to, n2);
         }
     }
     d
