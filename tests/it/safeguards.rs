@@ -19,29 +19,44 @@ use lolo_id::tune::spec::Spec;
 use crate::adaptive::{autotune_models, nominal_models, of_loop};
 use crate::common::{run, tmp};
 
-/// The offline speed plant (K per RPM, T s) of a models file, as the adapter starts from it
-/// (the default spec's design).
-fn offline_speed(models: &Path) -> (f64, f64) {
+/// The offline speed plant of a models file as the adapter starts from it (the default spec's
+/// design): K per RPM, T s, and its operating point u0 m/s, n0 RPM.
+fn offline_speed(models: &Path) -> [f64; 4] {
     let m: Models = serde_json::from_slice(&std::fs::read(models).unwrap()).unwrap();
     let tuned = lolo_id::tune::tune(&m, &Spec::default(), &GainSet::nominal());
     let p = tuned.plants.speed.as_ref().expect("an offline speed plant");
-    (p.k, p.t_s)
+    [p.k, p.t_s, p.u0, p.n0_rpm]
 }
 
-/// A one-propeller vehicle, unchanged, flown adaptively over its own offline models on the plan
-/// they were estimated from (the autotune plan, with the dither): the adapter's speed input is
-/// the one propeller's speed, as the offline models take it, so its speed-plant estimate stays
-/// within 10 % of the offline K and T at every applied update. (Given the mean of n1 and a
-/// thruster 2 that does not exist, it saw half the propeller speed: K twice the offline one,
-/// held at the +50 % bound.)
+/// The transect plan held at the propeller speed `rpm` from `speed_m_s`, for `duration_s`.
+fn transect_held_at(path: &Path, rpm: f64, speed_m_s: f64, duration_s: f64) -> PathBuf {
+    let mut plan = Plan::resolve("transect").unwrap();
+    plan.initial.rpm = rpm;
+    plan.initial.speed_m_s = speed_m_s;
+    for m in &mut plan.maneuvers {
+        m.rpm = Some(rpm);
+        m.duration_s = duration_s;
+    }
+    std::fs::write(path, plan.to_toml()).unwrap();
+    path.to_path_buf()
+}
+
+/// A one-propeller vehicle, unchanged, flown adaptively over its own offline models at their
+/// operating point (20 minutes of transect at the offline speed plant's n0, with the dither):
+/// the adapter's speed input is the one propeller's speed, as the offline models take it, so
+/// every applied update's speed-plant estimate is within 10 % of the offline K and T. (Given
+/// the mean of n1 and a thruster 2 that does not exist, it saw half the propeller speed: K
+/// twice the offline one, held at the +50 % bound.)
 #[test]
 fn a_one_propeller_vehicle_adapts_its_speed_loop_on_the_offline_models_signals() {
     let dir = tmp("safeguards-one-propeller");
     let models = autotune_models(&dir, "one-propeller");
-    let (k0, t0) = offline_speed(&models);
+    let [k0, t0, u0, n0] = offline_speed(&models);
+    let plan = transect_held_at(&dir.join("at-n0.toml"), n0.round(), u0, 1200.0);
     let opts = RecordOptions {
         output: dir.join("adaptive.mcap"),
         scenario: "one-propeller".into(),
+        plan: plan.to_str().unwrap().into(),
         dither: true,
         force: true,
         adaptive: Some(models),
@@ -53,17 +68,18 @@ fn a_one_propeller_vehicle_adapts_its_speed_loop_on_the_offline_models_signals()
         .filter(|d| d.outcome == Outcome::Applied)
         .collect();
     assert!(
-        applied.len() >= 5,
+        applied.len() >= 10,
         "{} speed updates: {:?}",
         applied.len(),
         lolo_id::adaptive::summary(&s.run.decisions)
     );
+    println!("offline at u0 {u0:.3} m/s, n0 {n0:.0} RPM: K {k0:.3e}, T {t0:.2} s");
     for d in &applied {
         let (k, t) = (d.parameters[0], d.parameters[1]);
-        println!(
-            "t {:.0} s: K {k:.3e} (offline {k0:.3e}), T {t:.2} s (offline {t0:.2})",
-            d.t_s
-        );
+        println!("t {:.0} s: K {k:.3e}, T {t:.2} s", d.t_s);
+    }
+    for d in &applied {
+        let (k, t) = (d.parameters[0], d.parameters[1]);
         assert!((k / k0 - 1.0).abs() < 0.1, "K {k:e} vs {k0:e}: {d:?}");
         assert!((t / t0 - 1.0).abs() < 0.1, "T {t} vs {t0}: {d:?}");
     }
