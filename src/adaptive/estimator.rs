@@ -551,11 +551,11 @@ mod tests {
     }
 
     /// Sensor noise is no excitation, whichever estimator runs: a heading loop held at a trim
-    /// (rudder 0.01 rad, yaw rate 0.005 rad/s) with only the gyro's noise on its output for
-    /// 20 minutes. Its regressors' Σφφᵀ grows with that noise (1.2e-3 rad/s, equation noise
-    /// 1e-6 (rad/s)²: with it as information, K and T would be known to about ±1 %); the
-    /// instruments, from the auxiliary model, hold none, so the measure stays at the prior's
-    /// (±50 % on T) for RLS as for IV.
+    /// (rudder 0.01 rad, yaw rate 0.005 rad/s) with only the gyro's noise (1.2e-3 rad/s) on
+    /// its output for 20 minutes. Its regressors' Σφφᵀ grows with that noise: taken as the
+    /// information, it brings the measure from the prior's ±71 % to ±57 %; the instruments,
+    /// from the auxiliary model, hold no noise, so the measure stays within 10 % of the
+    /// prior's for RLS as for IV.
     #[test]
     fn sensor_noise_alone_is_no_excitation_for_rls_either() {
         use rand::SeedableRng;
@@ -578,6 +578,7 @@ mod tests {
                 l.observe(&s);
             }
             let after = l.relative_std_err();
+            println!("{estimator:?}: prior ±{prior:.3}, after the noise ±{after:.3}");
             assert!(l.est.updates() > 5000, "{estimator:?}");
             assert!(prior > 0.4, "{estimator:?}: prior {prior}");
             assert!(

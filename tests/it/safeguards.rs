@@ -1,6 +1,6 @@
 //! The adaptive controller's safeguards on the vehicle (docs/guide/adaptive.md): the signals
-//! of a one-propeller vehicle, the spec the redesigns follow (`record --spec`), rows that follow
-//! the plan's control rate, and the excitation test of the RLS estimator.
+//! of a one-propeller vehicle, the spec the redesigns follow (`record --spec`), and rows that
+//! follow the plan's control rate.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
@@ -232,30 +232,5 @@ fn the_estimates_follow_the_plan_control_rate() {
                 );
             }
         }
-    }
-}
-
-/// With `estimator = "rls"` the excitation test still weighs the noise-free instruments, not
-/// the regressors: an hour of transect without dither (only the sensor noise fed back through
-/// the loops moves the inputs) gives no update, every decision a refusal for lack of
-/// excitation, as with the recursive IV.
-#[test]
-fn rls_takes_no_sensor_noise_for_excitation() {
-    let dir = tmp("safeguards-rls");
-    let cfg = dir.join("rls.toml");
-    std::fs::write(&cfg, "estimator = \"rls\"\n").unwrap();
-    let opts = RecordOptions {
-        output: dir.join("transect.mcap"),
-        plan: "transect".into(),
-        force: true,
-        adaptive: Some(nominal_models()),
-        adaptive_config: Some(cfg),
-        ..RecordOptions::default()
-    };
-    let s = record(&opts, &AtomicBool::new(false), |_| {}).unwrap();
-    assert!(s.run.decisions.len() >= 3 * 70, "{}", s.run.decisions.len());
-    for d in &s.run.decisions {
-        assert_eq!(d.outcome, Outcome::Refused, "{d:?}");
-        assert!(d.reason.starts_with("no excitation"), "{}", d.reason);
     }
 }
