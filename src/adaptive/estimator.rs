@@ -554,8 +554,8 @@ mod tests {
     /// (rudder 0.01 rad, yaw rate 0.005 rad/s) with only the gyro's noise (1.2e-3 rad/s) on
     /// its output for 20 minutes. Its regressors' Σφφᵀ grows with that noise: taken as the
     /// information, it brings the measure from the prior's ±71 % to ±57 %; the instruments,
-    /// from the auxiliary model, hold no noise, so the measure stays within 10 % of the
-    /// prior's for RLS as for IV.
+    /// from the auxiliary model, hold no noise, so the measure stays at the prior's (±70.6 %
+    /// against ±70.7 %; held to within 3 %) for RLS as for IV.
     #[test]
     fn sensor_noise_alone_is_no_excitation_for_rls_either() {
         use rand::SeedableRng;
@@ -582,7 +582,7 @@ mod tests {
             assert!(l.est.updates() > 5000, "{estimator:?}");
             assert!(prior > 0.4, "{estimator:?}: prior {prior}");
             assert!(
-                after > 0.9 * prior,
+                after > 0.97 * prior,
                 "{estimator:?}: the noise counted as excitation: ±{:.1} % (prior ±{:.1} %)",
                 100.0 * after,
                 100.0 * prior

@@ -169,6 +169,11 @@ fn record_adaptive_redesigns_to_the_spec_it_is_given() {
         assert!(!why.contains("ω = 0.300 rad/s"), "{why}");
     }
     let kp = |v: &[serde_json::Value]| v.last().unwrap()["kp"].as_f64().unwrap();
+    println!(
+        "speed kp at the end: {} at ω 0.3, {} at the default",
+        kp(&slow),
+        kp(&fast)
+    );
     assert!(
         kp(&slow) < 0.8 * kp(&fast),
         "kp {} at ω 0.3 vs {} at the default",
@@ -214,8 +219,8 @@ fn last_estimate(s: &RecordSummary, lp: Loop) -> Vec<f64> {
 
 /// The rows follow the plan's control rate: at 10 Hz and 50 Hz the adapter makes 5 Hz rows of
 /// 2 and 10 samples, so its estimates at the end of the hour (speed K, T; heading K, T) agree
-/// with those at 20 Hz within 10 % (the closed loop itself differs a little with the
-/// controllers' rate). With 4 samples a row at any rate, 10 Hz rows would be 0.4 s long read
+/// with those at 20 Hz within 5 % (measured: 3 % at most, heading T; the closed loop itself
+/// differs a little with the controllers' rate). With 4 samples a row at any rate, 10 Hz rows would be 0.4 s long read
 /// as 0.2 s: time constants half the truth.
 #[test]
 fn the_estimates_follow_the_plan_control_rate() {
@@ -227,7 +232,7 @@ fn the_estimates_follow_the_plan_control_rate() {
             println!("{lp}: 20 Hz {a:?}, {rate_hz} Hz {b:?}");
             for (x, y) in a.iter().zip(&b) {
                 assert!(
-                    (y / x - 1.0).abs() < 0.1,
+                    (y / x - 1.0).abs() < 0.05,
                     "{lp} at {rate_hz} Hz: {b:?} vs {a:?} at 20 Hz"
                 );
             }
