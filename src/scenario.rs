@@ -32,6 +32,11 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ),
     ("half-scale", include_str!("scenarios/half-scale.toml")),
     ("slow-heavy", include_str!("scenarios/slow-heavy.toml")),
+    ("agile", include_str!("scenarios/agile.toml")),
+    (
+        "nonlinear-yaw",
+        include_str!("scenarios/nonlinear-yaw.toml"),
+    ),
     (
         "case5-payload-release",
         include_str!("scenarios/case5-payload-release.toml"),
@@ -55,6 +60,18 @@ pub const BUILTIN_FILES: &[(&str, &str)] = &[
     (
         "slow-heavy.gains.toml",
         include_str!("scenarios/slow-heavy.gains.toml"),
+    ),
+    (
+        "agile.params.toml",
+        include_str!("scenarios/agile.params.toml"),
+    ),
+    (
+        "agile.gains.toml",
+        include_str!("scenarios/agile.gains.toml"),
+    ),
+    (
+        "nonlinear-yaw.params.toml",
+        include_str!("scenarios/nonlinear-yaw.params.toml"),
     ),
 ];
 

@@ -67,7 +67,7 @@ pub struct RecordArgs {
     /// Output log
     #[arg(short, long, default_value = "logs/run.mcap")]
     output: PathBuf,
-    /// Scenario: nominal, case1-mass, case2-mass-nosat, case3-elevator, case4-rudder, one-propeller, first-order-fins, half-scale, slow-heavy, or a TOML file
+    /// Scenario: nominal, case1-mass, case2-mass-nosat, case3-elevator, case4-rudder, one-propeller, first-order-fins, half-scale, slow-heavy, agile, nonlinear-yaw, or a TOML file
     #[arg(long, default_value = "nominal")]
     scenario: String,
     /// Maneuver plan: autotune, quick, long, or a TOML file
