@@ -19,6 +19,8 @@ mod recursive;
 mod report;
 mod ros1_bags;
 mod ros2_bags;
+mod scenario_sweep;
+mod scenarios;
 mod sqlite_bags;
 mod stages;
 mod survey;
