@@ -248,6 +248,10 @@ impl FitRun {
             "actuators: {}\n",
             tables::actuator_line(&self.models)
         ));
+        let orders = tables::order_line(&self.models);
+        if !orders.is_empty() {
+            out.push_str(&format!("orders: {orders}\n"));
+        }
         out.push_str(&format!(
             "terms: {}\n",
             tables::structure_line(&self.models)

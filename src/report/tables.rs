@@ -434,6 +434,39 @@ pub fn actuator_line(m: &Models) -> String {
     parts.join(", ")
 }
 
+/// The linear loop models' orders the data chose, with each candidate's held-out Fit, on one
+/// line: `speed_linear 2nd order (91.8 %; 1st order 90.3 %), …`.
+pub fn order_line(m: &Models) -> String {
+    let short = |label: &str| {
+        if label.starts_with("second order") {
+            "2nd order"
+        } else {
+            "1st order"
+        }
+    };
+    let fit = |f: Option<f64>| f.map_or_else(|| "—".into(), |f| format!("{f:.1} %"));
+    let mut parts = Vec::new();
+    for me in m.models.iter().filter(|me| me.family == "linear") {
+        let Some(kept) = me.candidates.iter().find(|c| c.chosen) else {
+            continue;
+        };
+        let others: Vec<String> = me
+            .candidates
+            .iter()
+            .filter(|c| !c.chosen)
+            .map(|c| format!("{} {}", short(&c.label), fit(c.heldout_fit)))
+            .collect();
+        parts.push(format!(
+            "{} {} ({}; {})",
+            me.model,
+            short(&kept.label),
+            fit(kept.heldout_fit),
+            others.join(", ")
+        ));
+    }
+    parts.join(", ")
+}
+
 /// The terms the data chose beyond the core ones, and those it dropped, on one line.
 pub fn structure_line(m: &Models) -> String {
     let mut parts = Vec::new();

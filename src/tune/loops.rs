@@ -85,11 +85,7 @@ pub(super) fn design_speed(
         Method::Imc => {
             // The propeller's lag counts when it is outside the fitted plant; the PI zero goes
             // on the slower of the two lags (the faster one stays inside 1/(λs)).
-            let lag = if p.includes_propeller {
-                0.0
-            } else {
-                prop.tau_s
-            };
+            let lag = p.lag_s.unwrap_or(0.0);
             let par = design::imc_pi_first_order(Loop::Speed, p.k, p.t_s.max(lag), 1.0 / omega)
                 .map_err(|e| e.to_string())?;
             (None, par, 0.0, 1.0, Structure::PI)
@@ -380,7 +376,7 @@ fn speed_margins(p: &plants::SpeedPlant, prop: &ActuatorModel, g: &PidGains) -> 
     // The propeller lag counts once: inside the plant when it was fitted from the command.
     let with_prop = !p.includes_propeller;
     margins(|s| {
-        let plant = C::new(p.k, 0.0) / (s * p.t_s + 1.0);
+        let plant = p.tf(s);
         let a = if with_prop {
             prop.tf(s)
         } else {
@@ -418,9 +414,7 @@ fn depth_margins(
 
 /// The heading loop's margins with the PID `g` on K/(s(1 + sT)) and the rudder.
 fn heading_margins(p: &plants::HeadingPlant, fin: &ActuatorModel, g: &PidGains) -> Margins {
-    margins(|s| {
-        pid(s, g.kp, g.ki, g.kd, 0.0) * (C::new(p.k, 0.0) / (s * (s * p.t_s + 1.0))) * fin.tf(s)
-    })
+    margins(|s| pid(s, g.kp, g.ki, g.kd, 0.0) * p.tf(s) * fin.tf(s))
 }
 
 /// One loop designed at a given ω on `plants` over `base`, by the same laws as

@@ -27,7 +27,86 @@ pub struct SpeedPlant {
     /// Whether K/(1 + sT) is from the propeller *command* (an ARX model: the propeller lag is
     /// inside it) or from the propeller speed (the linearised surge model: it is not).
     pub includes_propeller: bool,
+    /// The propeller's lag τ_n, s, where it belongs inside the plant the design sees: the plant
+    /// is from the propeller speed and τ_n is comparable to T (`lag_is_comparable`), so the
+    /// design's plant is K/((1 + sT)(1 + sτ_n)). None where the lag is inside the fitted model
+    /// already, or small enough beside T for the first-order plant.
+    #[serde(default)]
+    pub lag_s: Option<f64>,
+    /// The second-order model, where the data chose it (from the command: the surge behind the
+    /// propeller's lag); `t_s` is then its first-order equivalent.
+    #[serde(default)]
+    pub second_order: Option<SecondOrder>,
     pub from: Provenance,
+}
+
+/// τ_n/T at and above which the propeller's lag goes inside the speed plant. At the surge pole's
+/// own frequency 1/T a lag of T/2 costs atan(1/2) = 27° of phase and 11 % of gain, which the
+/// first-order plant does not know of and the designs' zeros and poles (set at the scale of 1/T)
+/// feel; a lag below T/2 costs less there, and the bandwidth rule ω ≤ 1/(4τ_n) keeps its phase
+/// at the crossover under atan(1/4) = 14°. LoLo's 0.5 s lag beside its 1.7–2.4 s surge stays
+/// outside (τ_n/T ≤ 0.29); a small vehicle's 1 s lag beside a 0.7–0.9 s surge goes in.
+pub const LAG_COMPARABLE: f64 = 0.5;
+
+/// Whether a lag of `lag_s` belongs inside a first-order plant of time constant `t_s` (both s).
+pub fn lag_is_comparable(lag_s: f64, t_s: f64) -> bool {
+    lag_s.is_finite() && t_s > 0.0 && lag_s >= LAG_COMPARABLE * t_s
+}
+
+/// The poles and the zero of a second-order loop model K(1 + T3 s)/((1 + T1 s)(1 + T2 s)), s,
+/// where the data chose it over the first order (docs/method.md §3.3; for heading, Nomoto's
+/// second-order model). The plant's `t_s` is then the first-order equivalent T = T1 + T2 − T3
+/// (Nomoto's reduction: the same low-frequency phase lag, Fossen 2011 eq. 7.37) that the design
+/// formulas take; the margins use the full model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SecondOrder {
+    pub t1_s: f64,
+    pub t2_s: f64,
+    pub t3_s: f64,
+}
+
+impl SecondOrder {
+    /// The model's T1, T2, T3 where the estimate is of the second-order form.
+    fn of(r: &EstimatorResult) -> Option<SecondOrder> {
+        Some(SecondOrder {
+            t1_s: r.value("T1")?,
+            t2_s: r.value("T2")?,
+            t3_s: r.value("T3")?,
+        })
+    }
+
+    /// Nomoto's first-order equivalent T1 + T2 − T3, s.
+    pub fn reduced_t_s(&self) -> f64 {
+        self.t1_s + self.t2_s - self.t3_s
+    }
+
+    /// (1 + T3 s)/((1 + T1 s)(1 + T2 s)) at `s`.
+    pub fn tf(&self, s: C) -> C {
+        (s * self.t3_s + 1.0) / ((s * self.t1_s + 1.0) * (s * self.t2_s + 1.0))
+    }
+}
+
+impl SpeedPlant {
+    /// The plant from its input (the propeller command or speed, RPM) to u (m/s) at `s`:
+    /// K/(1 + sT), or the second-order model where the data chose it. The propeller's lag is
+    /// not in it unless the model was fitted from the command.
+    pub fn tf(&self, s: C) -> C {
+        match &self.second_order {
+            Some(so) => so.tf(s) * self.k,
+            None => C::new(self.k, 0.0) / (s * self.t_s + 1.0),
+        }
+    }
+}
+
+impl HeadingPlant {
+    /// ψ/δr at `s`: K/(s(1 + sT)), or K(1 + T3 s)/(s(1 + T1 s)(1 + T2 s)) where the data chose
+    /// Nomoto's second-order model.
+    pub fn tf(&self, s: C) -> C {
+        match &self.second_order {
+            Some(so) => so.tf(s) * self.k / s,
+            None => C::new(self.k, 0.0) / (s * (s * self.t_s + 1.0)),
+        }
+    }
 }
 
 /// Pitch: K/(1 + a1 s + a2 s²) from δe (rad) to θ (rad), at u0.
@@ -46,6 +125,9 @@ pub struct HeadingPlant {
     pub k: f64,
     pub t_s: f64,
     pub u0: f64,
+    /// Nomoto's second-order model, where the data chose it; `t_s` is then T1 + T2 − T3.
+    #[serde(default)]
+    pub second_order: Option<SecondOrder>,
     pub from: Provenance,
 }
 
@@ -233,7 +315,12 @@ fn model<'a>(m: &'a Models, name: &str) -> Result<&'a ModelEstimate, String> {
     Ok(me)
 }
 
-fn speed_plant(m: &Models, spec: &Spec) -> Result<SpeedPlant, String> {
+/// The speed plant; `propeller_lag_s` is the identified (or given) propeller's 63 % time.
+fn speed_plant(
+    m: &Models,
+    spec: &Spec,
+    propeller_lag_s: Option<f64>,
+) -> Result<SpeedPlant, String> {
     let lin = model(m, "speed_linear").map_err(|e| format!("{e}; {}", remedy(Loop::Speed)))?;
     let surge = m.get("surge");
     let (r, from) = pick(lin, surge)
@@ -259,12 +346,15 @@ fn speed_plant(m: &Models, spec: &Spec) -> Result<SpeedPlant, String> {
                 .map(|v| v.2)
         })
         .unwrap_or(u0 / k);
+    let includes_propeller = r.estimator != Estimator::Linearised;
     Ok(SpeedPlant {
         k,
         t_s: t,
         u0,
         n0_rpm: n0,
-        includes_propeller: r.estimator != Estimator::Linearised,
+        includes_propeller,
+        lag_s: propeller_lag_s.filter(|lag| !includes_propeller && lag_is_comparable(*lag, t)),
+        second_order: SecondOrder::of(r),
         from,
     })
 }
@@ -313,6 +403,7 @@ fn heading_plant(m: &Models, spec: &Spec) -> Result<HeadingPlant, String> {
         k,
         t_s: t,
         u0: lin.operating_speed_m_s.unwrap_or(f64::NAN),
+        second_order: SecondOrder::of(r),
         from,
     })
 }
@@ -533,7 +624,7 @@ impl Plants {
                 .map(|r| r.named())
         };
         Plants {
-            speed: speed_plant(m, spec),
+            speed: speed_plant(m, spec, propeller.as_ref().ok().map(|p| p.time_constant_s)),
             pitch: pitch_plant(m, spec),
             heading: heading_plant(m, spec),
             propeller,
@@ -550,5 +641,59 @@ impl Plants {
                 heave: nl("heave"),
             },
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nomotos_reduction_keeps_the_low_frequency_phase_and_the_full_model_is_what_tf_gives() {
+        // (1 + T3 s)/((1 + T1 s)(1 + T2 s)) against 1/(1 + T s), T = T1 + T2 − T3: the phase
+        // of both is −ω(T1 + T2 − T3) + O(ω³) (Fossen 2011 eq. 7.37), so at ω = 1e-3 rad/s
+        // they agree to ~1e-9 rad; at ω = 1 rad/s the full model differs (T2 = 0.8 s matters).
+        let so = SecondOrder {
+            t1_s: 3.0,
+            t2_s: 0.8,
+            t3_s: 0.3,
+        };
+        let t = so.reduced_t_s();
+        assert!((t - 3.5).abs() < 1e-12);
+        let plant = HeadingPlant {
+            k: 0.5,
+            t_s: t,
+            u0: 1.5,
+            second_order: Some(so),
+            from: Provenance {
+                model: "heading_linear".into(),
+                estimator: "ARX IV".into(),
+                heldout_fit: Some(90.0),
+            },
+        };
+        let first = HeadingPlant {
+            second_order: None,
+            ..plant.clone()
+        };
+        let phase = |p: &HeadingPlant, w: f64| p.tf(C::new(0.0, w)).arg();
+        assert!((phase(&plant, 1e-3) - phase(&first, 1e-3)).abs() < 1e-8);
+        // The full model, evaluated independently: K(1 + T3 jω)/(jω(1 + T1 jω)(1 + T2 jω)).
+        let w = 1.0;
+        let s = C::new(0.0, w);
+        let want = C::new(0.5, 0.0) * (C::new(1.0, 0.3 * w))
+            / (s * C::new(1.0, 3.0 * w) * C::new(1.0, 0.8 * w));
+        assert!((plant.tf(s) - want).norm() < 1e-12 * want.norm());
+        assert!((phase(&plant, w) - phase(&first, w)).abs() > 0.1);
+    }
+
+    #[test]
+    fn a_propeller_lag_goes_inside_the_speed_plant_from_half_the_surge_time_constant() {
+        // LoLo: 0.5 s beside 1.7–2.4 s stays out; the agile vehicle's 1.0 s beside 0.6–0.9 s
+        // goes in; the boundary is τ_n = T/2.
+        assert!(!lag_is_comparable(0.5, 1.71));
+        assert!(lag_is_comparable(1.0, 0.74));
+        assert!(lag_is_comparable(0.5, 1.0));
+        assert!(!lag_is_comparable(0.499, 1.0));
+        assert!(!lag_is_comparable(f64::NAN, 1.0));
     }
 }

@@ -419,3 +419,82 @@ fn too_little_excitation_names_the_maneuver_and_the_fix() {
         "{out}"
     );
 }
+
+/// The linear loop models' order is chosen from the data (first or second order, by held-out
+/// Fit and the parsimony rule), reported in models.json (candidates, the note) and on the fit
+/// summary's `orders:` line. On the shipped log: speed from the propeller command takes its
+/// second order (the propeller's lag inside, 1.5 points better); heading stays first order
+/// (Nomoto's second order is no better).
+#[test]
+fn the_linear_models_order_is_chosen_from_the_data_and_reported() {
+    let dir = tmp("orders");
+    let (ok, stdout, err) = run(&[
+        "fit",
+        shipped_log().to_str().unwrap(),
+        "-o",
+        dir.to_str().unwrap(),
+        "--no-rrd",
+    ]);
+    assert!(ok, "{err}");
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("models.json")).unwrap()).unwrap();
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("orders: "))
+        .unwrap_or_else(|| panic!("{stdout}"));
+    for (model, kept) in [("speed_linear", "second"), ("heading_linear", "first")] {
+        let me = m["models"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|me| me["model"] == model)
+            .unwrap();
+        let c = me["candidates"].as_array().unwrap();
+        assert_eq!(c.len(), 2, "{model}: {c:?}");
+        let chosen: Vec<_> = c.iter().filter(|c| c["chosen"] == true).collect();
+        assert_eq!(chosen.len(), 1, "{model}: {c:?}");
+        let label = chosen[0]["label"].as_str().unwrap();
+        assert!(label.starts_with(kept), "{model}: {label}");
+        assert!(
+            c.iter().all(|c| c["heldout_fit"].as_f64().is_some()),
+            "{model}: {c:?}"
+        );
+        let short = if kept == "first" { "1st" } else { "2nd" };
+        assert!(
+            line.contains(&format!("{model} {short} order")),
+            "{model}: {line}"
+        );
+        let notes = me["notes"].as_array().unwrap();
+        assert!(
+            notes
+                .iter()
+                .any(|n| n.as_str().unwrap().starts_with("order from the data: ")),
+            "{model}: {notes:?}"
+        );
+    }
+    // The second-order speed model carries its poles and zero, and its first-order
+    // equivalent `tau` = T1 + T2 − T3 that the design takes.
+    let speed = m["models"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|me| me["model"] == "speed_linear")
+        .unwrap();
+    let r = speed["results"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["estimator"] == speed["chosen"])
+        .unwrap();
+    let v = |n: &str| {
+        r["derived"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|p| p["name"] == n)
+            .and_then(|p| p["value"].as_f64())
+            .unwrap_or_else(|| panic!("{n} in {r}"))
+    };
+    assert!((v("tau") - (v("T1") + v("T2") - v("T3"))).abs() < 1e-9);
+    assert!(v("T1") >= v("T2") && v("T2") > 0.0);
+}

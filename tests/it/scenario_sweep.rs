@@ -63,7 +63,8 @@ pub struct LogInfo {
     /// The chosen estimate's held-out Fit of `heading_linear` and `yaw`, % (NaN if none).
     pub heading_linear_fit: f64,
     pub yaw_fit: f64,
-    /// The speed plant's time constant T and the propeller's identified lag τ_n, s.
+    /// The surge time constant T (the surge model linearised at the loop's speed, from the
+    /// propeller speed) and the propeller's identified lag τ_n, s.
     pub surge_t_s: f64,
     pub propeller_tau_s: f64,
     /// The heading plant's time constant T, s (NaN if it was refused).
@@ -113,7 +114,8 @@ pub fn sweep(dir: &Path, threads: usize) -> Sweep {
             });
         }
     });
-    let (mut rows, failed, logs) = out.into_inner().unwrap();
+    let (mut rows, failed, mut logs) = out.into_inner().unwrap();
+    logs.sort_by_key(|l: &LogInfo| (SCENARIOS.iter().position(|s| *s == l.scenario), l.seed));
     let order = |r: &Row| {
         (
             SCENARIOS.iter().position(|s| *s == r.scenario),
@@ -167,7 +169,12 @@ fn one_log(dir: &Path, scenario: &str, seed: u64) -> Result<(Vec<Row>, LogInfo),
         seed,
         heading_linear_fit: fit_of("heading_linear"),
         yaw_fit: fit_of("yaw"),
-        surge_t_s: plants.speed.as_ref().map(|p| p.t_s).unwrap_or(f64::NAN),
+        surge_t_s: run
+            .models
+            .get("speed_linear")
+            .and_then(|m| m.result(lolo_id::ident::models::Estimator::Linearised))
+            .and_then(|r| r.value("tau"))
+            .unwrap_or(f64::NAN),
         propeller_tau_s: plants
             .propeller
             .as_ref()

@@ -553,9 +553,19 @@ fn the_speed_margins_count_the_propeller_lag_once() {
             l["parallel"]["kp"].as_f64().unwrap(),
             l["parallel"]["ki"].as_f64().unwrap(),
         );
+        // The plant as the data chose it: K/(1 + sT), or K(1 + T3 s)/((1 + T1 s)(1 + T2 s)).
+        let so = &p["second_order"];
         let pm = phase_margin(|w| {
             let c = (kp, -ki / w);
-            let g = cdiv((k, 0.0), (1.0, w * t));
+            let g = if so.is_null() {
+                cdiv((k, 0.0), (1.0, w * t))
+            } else {
+                let tn = |n: &str| w * so[n].as_f64().unwrap();
+                cdiv(
+                    (k, k * tn("t3_s")),
+                    cmul((1.0, tn("t1_s")), (1.0, tn("t2_s"))),
+                )
+            };
             let lag = if includes {
                 (1.0, 0.0)
             } else {

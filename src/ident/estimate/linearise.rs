@@ -3,11 +3,12 @@
 //! scored on the same data.
 
 use super::data::{mean_std, of_kinds, EstimateOptions, ModelData};
-use super::fit::{estimate_structure, fit_model, fit_on, param, set_truth, Mode};
+use super::fit::{estimate_structure, fit_model, fit_on, param, score, set_truth, Mode};
+use super::selection::{actuator_verdict, simplest_near_best};
 use crate::base::ManeuverKind;
 use crate::ident::dataset::{Dataset, Signal};
 use crate::ident::linear;
-use crate::ident::models::{Estimator, EstimatorResult, FitScores, ModelEstimate};
+use crate::ident::models::{Candidate, Estimator, EstimatorResult, FitScores, ModelEstimate};
 use crate::ident::param::{Named, Param};
 use crate::ident::segment::{Segment, Segments};
 use crate::ident::structures::{Arx, ContinuousForm, Piece, Structure};
@@ -162,9 +163,28 @@ fn heading_read_off(th: &Named, u0: f64) -> Option<Vec<Param>> {
     ])
 }
 
-/// A linear loop model (docs/method.md §3.3): the ARX estimate, and the same model read off the
-/// nonlinear one, scored on the same data by `score` (the ARX structure on the input the
-/// linearised model takes).
+/// The second-order candidate beside a first-order loop model (speed and heading; pitch is
+/// second order already): the same ARX with two poles and a zero, read off as
+/// K(1 + T3 s)/((1 + T1 s)(1 + T2 s)) — for heading Nomoto's second-order model of the yaw rate,
+/// for speed the surge behind the propeller's lag.
+pub fn second_order(first: &Arx) -> Option<Arx> {
+    let equation = match first.name {
+        "speed_linear" => "u[k+1] = -a1_z u[k] - a2_z u[k-1] + b1_z n_ref[k] + b2_z n_ref[k-1] + c_z at 5 Hz  (K_u (1 + s T3)/((1 + s T1)(1 + s T2)): surge and the propeller's lag)",
+        "heading_linear" => "r[k+1] = -a1_z r[k] - a2_z r[k-1] + b1_z dr[k] + b2_z dr[k-1] + c_z at 5 Hz  (psi/dr = K (1 + s T3)/(s (1 + s T1)(1 + s T2)), Nomoto's second order)",
+        _ => return None,
+    };
+    (first.na == 1).then(|| Arx {
+        equation,
+        na: 2,
+        nb: 2,
+        continuous: ContinuousForm::SecondOrder,
+        ..first.clone()
+    })
+}
+
+/// A linear loop model (docs/method.md §3.3): the ARX estimate of the order the data chooses,
+/// and the same model read off the nonlinear one, scored on the same data by `score` (the
+/// first-order ARX structure on the input the linearised model takes).
 fn linear_model(
     ds: &Dataset,
     arx: &Arx,
@@ -182,10 +202,52 @@ fn linear_model(
     }
     let data = ModelData::new(ds, segs, &signals, opts).ok();
     let mut me = match &data {
-        Some(d) => fit_model(ds, arx, d, Mode::Full),
+        Some(d) => fit_order(ds, arx, d),
         None => estimate_structure(ds, arx, segs, opts),
     };
     add_linearised(&mut me, nl, score, data.as_ref(), read_off);
+    me
+}
+
+/// The loop model's order from the data, as an actuator's is (docs/method.md §3.1): the
+/// first-order ARX and its second-order candidate, each scored by held-out Fit; the simplest
+/// within `PARSIMONY_POINTS` of the best is kept, re-estimated on all the data, and the
+/// candidates with their Fits and verdicts are reported.
+fn fit_order(ds: &Dataset, first: &Arx, data: &ModelData) -> ModelEstimate {
+    let Some(second) = second_order(first) else {
+        return fit_model(ds, first, data, Mode::Full);
+    };
+    let fitted: Vec<(Arx, ModelEstimate)> = [first.clone(), second]
+        .into_iter()
+        .map(|c| {
+            let me = fit_model(ds, &c, data, Mode::Selection);
+            (c, me)
+        })
+        .collect();
+    let (best, pick) = simplest_near_best(&fitted);
+    let h = first.period(ds.h());
+    let candidates: Vec<Candidate> = fitted
+        .iter()
+        .enumerate()
+        .map(|(i, (c, me))| Candidate {
+            label: c.candidate_label(h),
+            heldout_fit: score(me),
+            chosen: Some(i) == pick,
+            verdict: actuator_verdict(me, Some(i) == pick, best),
+        })
+        .collect();
+    let chosen = pick.map_or(first, |i| &fitted[i].0);
+    let mut me = fit_model(ds, chosen, data, Mode::Full);
+    me.notes.push(format!(
+        "order from the data: {} (held-out Fit {})",
+        chosen.candidate_label(h),
+        candidates
+            .iter()
+            .map(|c| format!("{} {:.1} %", c.label, c.heldout_fit.unwrap_or(f64::NAN)))
+            .collect::<Vec<_>>()
+            .join(", ")
+    ));
+    me.candidates = candidates;
     me
 }
 
@@ -291,6 +353,10 @@ fn discretised(arx: &Arx, derived: &[Param], h: f64) -> Option<Vec<f64>> {
             };
             let b = k * (1.0 + c1 + c2) / 2.0;
             Some(vec![c1, c2, b, b])
+        }
+        ContinuousForm::SecondOrder => {
+            let [k, t1, t2, t3] = [v("K")?, v("T1")?, v("T2")?, v("T3")?];
+            Some(crate::ident::structures::arx_from_nomoto(k, t1, t2, t3, h).to_vec())
         }
         ContinuousForm::Servo => None,
     }
@@ -526,5 +592,110 @@ mod tests {
             1e-6
         ));
         assert_eq!(r.fit, FitScores::default(), "no data to score it on");
+    }
+
+    /// K(1 + T3 s)/((1 + T1 s)(1 + T2 s)) (T2 = 0: K/(1 + T1 s)) driven by `x` at the
+    /// synthetic rate, integrated by RK4 in 20 steps per sample with the input held over each
+    /// sample, as K·A/(1 + T1 s) + K·B/(1 + T2 s) (partial fractions): independent of the ARX and
+    /// its reading-off.
+    fn simulate_plant(x: &[f64], k: f64, t1: f64, t2: f64, t3: f64) -> Vec<f64> {
+        use super::super::testdata::H;
+        let (ca, cb) = if t2 > 0.0 {
+            ((t1 - t3) / (t1 - t2), (t3 - t2) / (t1 - t2))
+        } else {
+            (1.0, 0.0)
+        };
+        let dt = H / 20.0;
+        let (mut s1, mut s2) = (0.0f64, 0.0f64);
+        let f = |s: f64, u: f64, t: f64| if t > 0.0 { (u - s) / t } else { 0.0 };
+        let rk4 = |s: &mut f64, u: f64, t: f64| {
+            let k1 = f(*s, u, t);
+            let k2 = f(*s + 0.5 * dt * k1, u, t);
+            let k3 = f(*s + 0.5 * dt * k2, u, t);
+            let k4 = f(*s + dt * k3, u, t);
+            *s += dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+        };
+        x.iter()
+            .map(|&u| {
+                let y = k * (ca * s1 + cb * s2);
+                for _ in 0..20 {
+                    rk4(&mut s1, u, t1);
+                    rk4(&mut s2, u, t2);
+                }
+                y
+            })
+            .collect()
+    }
+
+    /// The heading loop model fitted, its order chosen from data simulated by a plant of the
+    /// given (K, T1, T2, T3) from a smooth rudder signal (±0.2 rad, four 120 s maneuvers).
+    fn heading_order_on(k: f64, t1: f64, t2: f64, t3: f64) -> ModelEstimate {
+        use super::super::testdata::{dataset, maneuvers, refs, smooth, with_noise};
+        let dr = smooth(9600, -0.2, 0.2, 0.5, 7);
+        let r = with_noise(&simulate_plant(&dr, k, t1, t2, t3), 1e-4, 8);
+        let ds = dataset(vec![(Signal::Rudder, dr), (Signal::R, r)]);
+        let segs = maneuvers(ManeuverKind::Yaw, 4, 120.0, 10.0, 1.5);
+        let [_, _, heading] = loop_structures();
+        let data = ModelData::new(
+            &ds,
+            &refs(&segs),
+            &heading.signals(),
+            &EstimateOptions::default(),
+        )
+        .unwrap();
+        fit_order(&ds, &heading, &data)
+    }
+
+    fn chosen_label(me: &ModelEstimate) -> String {
+        let c: Vec<_> = me.candidates.iter().filter(|c| c.chosen).collect();
+        assert_eq!(c.len(), 1, "{:?}", me.candidates);
+        c[0].label.clone()
+    }
+
+    #[test]
+    fn the_heading_order_is_first_on_a_first_order_plant_and_its_parameters_recovered() {
+        // r/δr = 0.5/(1 + 2 s): the second-order candidate cannot add a point of Fit, so the
+        // parsimony rule keeps the first order. The 5 Hz ARX sees low-passed (1 Hz), decimated
+        // data whose input is not held over its 0.2 s samples, which biases the estimate by a
+        // few per cent (measured: K 3.9 %, T 6.8 % low; held-out Fit 96 % on noise-free data):
+        // K and T within 8 %.
+        let me = heading_order_on(0.5, 2.0, 0.0, 0.0);
+        assert_eq!(me.error, None);
+        assert_eq!(me.candidates.len(), 2, "{:?}", me.candidates);
+        assert_eq!(chosen_label(&me), "first order", "{:?}", me.candidates);
+        let r = me.chosen_result().unwrap();
+        let (k, t) = (r.value("K").unwrap(), r.value("tau").unwrap());
+        assert!((k - 0.5).abs() < 0.08 * 0.5, "K {k}");
+        assert!((t - 2.0).abs() < 0.08 * 2.0, "T {t}");
+        assert!(r.value("T1").is_none());
+        assert!(me
+            .notes
+            .iter()
+            .any(|n| n.starts_with("order from the data: first order")));
+    }
+
+    #[test]
+    fn the_heading_order_is_nomotos_second_on_a_second_order_plant_and_its_parameters_recovered() {
+        // r/δr = 0.5(1 + 0.3 s)/((1 + 3 s)(1 + 0.8 s)): the first order misses the faster pole
+        // by ten points of Fit. With the bias of the first-order test, K and Nomoto's
+        // T = T1 + T2 − T3 = 3.5 s within 8 % (measured 3.0 %, 4.2 % low), T1 within 10 %
+        // (measured 8.0 % low). The fast pole and the zero trade
+        // off against each other at 5 Hz (measured T2 1.09 s, T3 0.50 s): their difference
+        // T2 − T3 = 0.5 s, what the data pins, within 0.15 s.
+        let me = heading_order_on(0.5, 3.0, 0.8, 0.3);
+        assert_eq!(me.error, None);
+        assert!(
+            chosen_label(&me).starts_with("second order"),
+            "{:?}",
+            me.candidates
+        );
+        let r = me.chosen_result().unwrap();
+        let v = |n: &str| r.value(n).unwrap();
+        assert!((v("K") - 0.5).abs() < 0.08 * 0.5, "K {}", v("K"));
+        assert!((v("T1") - 3.0).abs() < 0.1 * 3.0, "T1 {}", v("T1"));
+        assert!((v("tau") - 3.5).abs() < 0.08 * 3.5, "tau {}", v("tau"));
+        let lead = v("T2") - v("T3");
+        assert!((lead - 0.5).abs() < 0.15, "T2 {} − T3 {}", v("T2"), v("T3"));
+        assert!((v("tau") - (v("T1") + lead)).abs() < 1e-9);
     }
 }

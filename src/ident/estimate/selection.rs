@@ -99,18 +99,19 @@ fn actuator_candidates(
     fitted
 }
 
-/// A candidate without a continuous-time reading (e.g. a negative real pole) cannot be used.
+/// A candidate without a continuous-time reading (e.g. a negative real pole) cannot be used: an
+/// actuator's `time_constant_s`, a loop model's (first-order equivalent) `tau`.
 fn usable(me: &ModelEstimate) -> bool {
     me.error.is_none()
         && me
             .chosen_result()
-            .and_then(|r| r.value("time_constant_s"))
+            .and_then(|r| r.value("time_constant_s").or_else(|| r.value("tau")))
             .is_some_and(|t| t.is_finite() && t > 0.0)
 }
 
 /// The best held-out Fit of the usable candidates, and the simplest usable one within
 /// `PARSIMONY_POINTS` of it (the better scoring of two as simple).
-fn simplest_near_best(fitted: &[(Arx, ModelEstimate)]) -> (f64, Option<usize>) {
+pub(super) fn simplest_near_best(fitted: &[(Arx, ModelEstimate)]) -> (f64, Option<usize>) {
     let best = fitted
         .iter()
         .filter(|(_, me)| usable(me))
@@ -134,7 +135,7 @@ fn simplest_near_best(fitted: &[(Arx, ModelEstimate)]) -> (f64, Option<usize>) {
 }
 
 /// Why an actuator candidate was kept or not.
-fn actuator_verdict(me: &ModelEstimate, kept: bool, best: f64) -> String {
+pub(super) fn actuator_verdict(me: &ModelEstimate, kept: bool, best: f64) -> String {
     if kept {
         format!("kept: the simplest within {PARSIMONY_POINTS} point of the best held-out Fit ({best:.1} %)")
     } else if !usable(me) {

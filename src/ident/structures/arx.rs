@@ -19,6 +19,11 @@ pub enum ContinuousForm {
     Servo,
     /// ARX(2, 2) as K/(1 + a1 s + a2 s²): the pitch loop.
     Pitch,
+    /// ARX(2, 2) as K(1 + T3 s)/((1 + T1 s)(1 + T2 s)), two real poles (T1 ≥ T2): Nomoto's
+    /// second-order model of the yaw rate (Fossen 2011 eq. 7.35), or a first-order plant behind
+    /// a first-order lag (speed from the propeller command). Read off exactly, for an input held
+    /// over each sample: [`nomoto_from_arx`].
+    SecondOrder,
 }
 
 /// Discrete ARX: y[k+1] = −Σ a_i y[k+1−i] + Σ b_j x[k+1−j] (+ c), on raw samples
@@ -90,6 +95,9 @@ impl Arx {
     }
     /// What distinguishes this candidate, e.g. `second order, dead time 1 sample, rate limit 30.0 deg/s`.
     pub fn candidate_label(&self, h: f64) -> String {
+        if self.continuous == ContinuousForm::SecondOrder {
+            return "second order, K(1 + T3 s)/((1 + T1 s)(1 + T2 s))".into();
+        }
         let mut s = String::from(if self.na == 2 {
             "second order"
         } else {
@@ -322,8 +330,47 @@ pub fn continuous_values(arx: &Arx, th: &[f64], h: f64) -> Option<Vec<f64>> {
                 Some(vec![dc, -sum / prod, 1.0 / prod])
             }
         }
+        (ContinuousForm::SecondOrder, 2, 2) => {
+            let [k, t1, t2, t3] = nomoto_from_arx(th[0], th[1], th[2], th[3], h)?;
+            Some(vec![k, t1, t2, t3, t1 + t2 - t3])
+        }
         _ => None,
     }
+}
+
+/// K, T1, T2, T3 (s) of K(1 + T3 s)/((1 + T1 s)(1 + T2 s)) from the ARX(2, 2)
+/// y[k+1] = −a1 y[k] − a2 y[k−1] + b1 x[k] + b2 x[k−1] at the period `h` (s). The model is the
+/// zero-order-hold discretisation of K·A/(1 + T1 s) + K·B/(1 + T2 s), A = (T1 − T3)/(T1 − T2),
+/// B = (T3 − T2)/(T1 − T2): the poles z_i = e^{−h/T_i} of z² + a1 z + a2, and the residues of
+/// (b1 z + b2)/((z − z1)(z − z2)) at z_i, R_i = K·A_i·(1 − z_i), give K·A and K·B; then
+/// K = K·A + K·B and T3 = (K·A·T2 + K·B·T1)/K. None without two distinct real poles in (0, 1)
+/// or with no static gain.
+pub fn nomoto_from_arx(a1: f64, a2: f64, b1: f64, b2: f64, h: f64) -> Option<[f64; 4]> {
+    let disc = a1 * a1 - 4.0 * a2;
+    if !(disc > 0.0) {
+        return None;
+    }
+    let (z1, z2) = ((-a1 + disc.sqrt()) / 2.0, (-a1 - disc.sqrt()) / 2.0);
+    if !(z2 > 0.0 && z1 < 1.0 && z1 - z2 > 1e-9) {
+        return None;
+    }
+    let (t1, t2) = (-h / z1.ln(), -h / z2.ln());
+    let ka = (b1 * z1 + b2) / ((z1 - z2) * (1.0 - z1));
+    let kb = (b1 * z2 + b2) / ((z2 - z1) * (1.0 - z2));
+    let k = ka + kb;
+    if !(k.is_finite() && k != 0.0) {
+        return None;
+    }
+    Some([k, t1, t2, (ka * t2 + kb * t1) / k])
+}
+
+/// The ARX(2, 2) coefficients [a1, a2, b1, b2] of K(1 + T3 s)/((1 + T1 s)(1 + T2 s)) at the
+/// period `h` (s), the inverse of [`nomoto_from_arx`] (T1 ≠ T2).
+pub fn arx_from_nomoto(k: f64, t1: f64, t2: f64, t3: f64, h: f64) -> [f64; 4] {
+    let (z1, z2) = ((-h / t1).exp(), (-h / t2).exp());
+    let (ka, kb) = (k * (t1 - t3) / (t1 - t2), k * (t3 - t2) / (t1 - t2));
+    let (r1, r2) = (ka * (1.0 - z1), kb * (1.0 - z2));
+    [-(z1 + z2), z1 * z2, r1 + r2, -(r1 * z2 + r2 * z1)]
 }
 
 /// The continuous parameters of `continuous_values` and their gradients with respect to the
@@ -438,6 +485,26 @@ pub fn arx_derived(arx: &Arx, th: &[f64], cov: &[f64], h: f64) -> Vec<Param> {
                 se[2],
             ),
         ],
+        ContinuousForm::SecondOrder => {
+            let t = |n: &str, meaning: &str, i: usize| param(n, "s", meaning, v[i], se[i]);
+            vec![
+                param(
+                    "K",
+                    &format!("{ou}/{iu}"),
+                    "static gain of K(1 + T3 s)/((1 + T1 s)(1 + T2 s))",
+                    v[0],
+                    se[0],
+                ),
+                t("T1", "the slower pole's time constant", 1),
+                t("T2", "the faster pole's time constant", 2),
+                t("T3", "the zero's time constant", 3),
+                t(
+                    "tau",
+                    "first-order equivalent T1 + T2 - T3 (Nomoto), for the design formulas",
+                    4,
+                ),
+            ]
+        }
     };
     if arx.family == "actuator" {
         if arx.continuous == ContinuousForm::FirstOrder {
@@ -506,5 +573,39 @@ mod tests {
         let v =
             continuous_values(&arx(ContinuousForm::FirstOrder, 1, 1), &[-a, 1.0 - a], h).unwrap();
         assert!((v[2] - tau).abs() < 1e-12);
+    }
+
+    #[test]
+    fn nomoto_second_order_reads_back_from_its_step_response() {
+        // The ARX(2, 2) of K(1 + T3 s)/((1 + T1 s)(1 + T2 s)) at 5 Hz, driven by a unit step,
+        // against the continuous step response y(t) = K(1 − A e^{−t/T1} − B e^{−t/T2}),
+        // A = (T1 − T3)/(T1 − T2), B = (T3 − T2)/(T1 − T2) (partial fractions): a held input
+        // makes the discretisation exact, so they agree to rounding (1e-12). Then the ARX
+        // coefficients read back to K, T1, T2, T3 and Nomoto's T1 + T2 − T3.
+        let (k, t1, t2, t3, h) = (0.5, 3.0, 0.8, 0.3, 0.2);
+        let [a1, a2, b1, b2] = arx_from_nomoto(k, t1, t2, t3, h);
+        let (ca, cb) = ((t1 - t3) / (t1 - t2), (t3 - t2) / (t1 - t2));
+        let mut y = [0.0f64; 60];
+        for j in 1..60 {
+            let y1 = if j >= 2 { y[j - 2] } else { 0.0 };
+            let x1 = if j >= 2 { 1.0 } else { 0.0 };
+            y[j] = -a1 * y[j - 1] - a2 * y1 + b1 + b2 * x1;
+            let t = j as f64 * h;
+            let want = k * (1.0 - ca * (-t / t1).exp() - cb * (-t / t2).exp());
+            assert!((y[j] - want).abs() < 1e-12, "t = {t}: {} vs {want}", y[j]);
+        }
+        let got = nomoto_from_arx(a1, a2, b1, b2, h).unwrap();
+        for (g, w) in got.iter().zip([k, t1, t2, t3]) {
+            assert!((g - w).abs() < 1e-9 * w, "{got:?}");
+        }
+        let v = continuous_values(
+            &arx(ContinuousForm::SecondOrder, 2, 2),
+            &[a1, a2, b1, b2],
+            h,
+        )
+        .unwrap();
+        assert!((v[4] - (t1 + t2 - t3)).abs() < 1e-9, "{v:?}");
+        // A complex pair is no Nomoto model.
+        assert!(nomoto_from_arx(-1.0, 0.5, 0.1, 0.1, h).is_none());
     }
 }

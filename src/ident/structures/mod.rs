@@ -8,7 +8,10 @@ mod nonlinear;
 mod piece;
 mod structure;
 
-pub use arx::{arx_derived, continuous_gradient, continuous_values, Arx, ContinuousForm};
+pub use arx::{
+    arx_derived, arx_from_nomoto, continuous_gradient, continuous_values, nomoto_from_arx, Arx,
+    ContinuousForm,
+};
 pub use nonlinear::{heave, pitch, surge, yaw, Excitation, Nonlinear, Term};
 pub use piece::Piece;
 pub(crate) use structure::diverged;
