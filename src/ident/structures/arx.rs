@@ -364,6 +364,29 @@ pub fn nomoto_from_arx(a1: f64, a2: f64, b1: f64, b2: f64, h: f64) -> Option<[f6
     Some([k, t1, t2, (ka * t2 + kb * t1) / k])
 }
 
+/// The derived parameters of the second-order form: K (`gain_unit`), T1, T2, T3 and Nomoto's
+/// first-order equivalent `tau` = T1 + T2 − T3, from `continuous_values` `v` and their σ `se`.
+fn second_order_params(v: &[f64], se: &[f64], gain_unit: &str) -> Vec<Param> {
+    let t = |n: &str, meaning: &str, i: usize| param(n, "s", meaning, v[i], se[i]);
+    vec![
+        param(
+            "K",
+            gain_unit,
+            "static gain of K(1 + T3 s)/((1 + T1 s)(1 + T2 s))",
+            v[0],
+            se[0],
+        ),
+        t("T1", "the slower pole's time constant", 1),
+        t("T2", "the faster pole's time constant", 2),
+        t("T3", "the zero's time constant", 3),
+        t(
+            "tau",
+            "first-order equivalent T1 + T2 - T3 (Nomoto), for the design formulas",
+            4,
+        ),
+    ]
+}
+
 /// The ARX(2, 2) coefficients [a1, a2, b1, b2] of K(1 + T3 s)/((1 + T1 s)(1 + T2 s)) at the
 /// period `h` (s), the inverse of [`nomoto_from_arx`] (T1 ≠ T2).
 pub fn arx_from_nomoto(k: f64, t1: f64, t2: f64, t3: f64, h: f64) -> [f64; 4] {
@@ -485,26 +508,7 @@ pub fn arx_derived(arx: &Arx, th: &[f64], cov: &[f64], h: f64) -> Vec<Param> {
                 se[2],
             ),
         ],
-        ContinuousForm::SecondOrder => {
-            let t = |n: &str, meaning: &str, i: usize| param(n, "s", meaning, v[i], se[i]);
-            vec![
-                param(
-                    "K",
-                    &format!("{ou}/{iu}"),
-                    "static gain of K(1 + T3 s)/((1 + T1 s)(1 + T2 s))",
-                    v[0],
-                    se[0],
-                ),
-                t("T1", "the slower pole's time constant", 1),
-                t("T2", "the faster pole's time constant", 2),
-                t("T3", "the zero's time constant", 3),
-                t(
-                    "tau",
-                    "first-order equivalent T1 + T2 - T3 (Nomoto), for the design formulas",
-                    4,
-                ),
-            ]
-        }
+        ContinuousForm::SecondOrder => second_order_params(&v, &se, &format!("{ou}/{iu}")),
     };
     if arx.family == "actuator" {
         if arx.continuous == ContinuousForm::FirstOrder {
