@@ -41,13 +41,13 @@ fn row_fault(r: &Row) -> Option<String> {
     if !r.settling_s.is_finite() {
         bad.push("the truth step does not settle".to_string());
     }
-    if !(r.overshoot_pct <= MAX_OVERSHOOT_PCT) {
+    if r.overshoot_pct.is_nan() || r.overshoot_pct > MAX_OVERSHOOT_PCT {
         bad.push(format!(
             "overshoot {:.1} % > {MAX_OVERSHOOT_PCT} %",
             r.overshoot_pct
         ));
     }
-    if !(r.nise <= MAX_NISE) {
+    if r.nise.is_nan() || r.nise > MAX_NISE {
         bad.push(format!("nISE {:.4} > {MAX_NISE}", r.nise));
     }
     (!bad.is_empty()).then(|| {
@@ -132,7 +132,7 @@ fn each_loop_of_each_vehicle_keeps_its_omega_within_25_percent_across_the_seeds(
             }
             let lo = got.iter().map(|r| r.omega).fold(f64::INFINITY, f64::min);
             let hi = got.iter().map(|r| r.omega).fold(0.0, f64::max);
-            if !(hi <= MAX_OMEGA_RATIO * lo) {
+            if hi.is_nan() || lo.is_nan() || hi > MAX_OMEGA_RATIO * lo {
                 faults.push(format!(
                     "{scenario} {lp}: ω {} rad/s, max/min {:.2} > {MAX_OMEGA_RATIO}",
                     omegas.join(", "),
