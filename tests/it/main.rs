@@ -20,6 +20,8 @@ mod report;
 mod ros1_bags;
 mod ros2_bags;
 mod safeguards;
+mod scenario_sweep;
+mod scenarios;
 mod sqlite_bags;
 mod stages;
 mod survey;
