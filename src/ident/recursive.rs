@@ -414,10 +414,13 @@ pub struct RecursiveOptions {
     pub warmup_rows_per_param: usize,
     /// Passes over the data (RIV; 1 or 2). The first is causal, as online: the auxiliary
     /// model runs on the RLS estimate of the moment, so early instruments come from a model
-    /// that has not yet seen the later maneuvers. Offline a second pass replays the data with
-    /// the instruments of the first pass's final RLS model — the batch IV's own instruments
-    /// (Ljung & Söderström 1983 §7: off-line use of recursive algorithms, several passes) —
-    /// and ends at the batch IV; the first pass's end is reported beside it.
+    /// that has not yet seen the later maneuvers; it is the recursive estimate reported (its
+    /// trajectory, its end and its distance from the batch IV). Offline a second pass replays
+    /// the data with the instruments of the first pass's final RLS model (Ljung & Söderström
+    /// 1983 §7: off-line use of recursive algorithms, several passes); its end is reported as
+    /// an extra beside the causal one. It is no check of the recursion: with λ = 1 the first
+    /// pass's final RLS estimate is the batch LS, whose simulation the batch IV takes as its
+    /// instruments, so the second pass ends at the batch IV by construction.
     pub passes: usize,
 }
 
@@ -474,12 +477,14 @@ pub struct TrajectoryParam {
     pub final_std_err: f64,
     /// |final − batch|/σ_batch.
     pub off_by_batch_sigmas: Option<f64>,
-    /// With two passes: where the first, causal pass ended (as an online estimator would),
-    /// and |that − batch|/σ_batch.
+    /// With two passes (RIV): where the second pass, the first's final model as the
+    /// instruments' (the batch IV's own), ended, and |that − batch|/σ_batch. An extra, not
+    /// the recursive figure: it ends at the batch IV by construction
+    /// ([`RecursiveOptions::passes`]).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub causal: Option<f64>,
+    pub second_pass: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub causal_off_by_batch_sigmas: Option<f64>,
+    pub second_pass_off_by_batch_sigmas: Option<f64>,
 }
 
 /// A model's recursive estimate over its data, row by row.
@@ -550,7 +555,8 @@ fn prior(st: &dyn Structure, pieces: &[Piece], scale: f64) -> Vec<f64> {
 /// estimate carries over from one maneuver to the next; the auxiliary model restarts from each
 /// piece's measured initial state), in `opts.passes` passes (RIV: see
 /// [`RecursiveOptions::passes`]). `t0_s` gives the time of a piece's first sample. Returns the
-/// last pass's rows and estimator, and the first pass's estimator when there were two.
+/// first, causal pass's rows and estimator, and the second pass's estimator when there were
+/// two.
 pub fn run_structure(
     st: &dyn Structure,
     pieces: &[Piece],
@@ -573,8 +579,8 @@ pub fn run_structure(
         return Ok((rows, pick(first), None));
     }
     let aux = first.rls.theta().to_vec();
-    let (rows, second) = one_pass(st, pieces, t0_s, opts, Some(&aux))?;
-    Ok((rows, pick(second), Some(pick(first))))
+    let (_, second) = one_pass(st, pieces, t0_s, opts, Some(&aux))?;
+    Ok((rows, pick(first), Some(pick(second))))
 }
 
 /// One pass of the RLS and RIV over the rows; the auxiliary model runs on `aux`, or on the
@@ -636,7 +642,7 @@ pub fn recursive_estimates(
         .filter_map(|me| {
             let fitted = me.fitted.as_ref()?;
             let st = fitted.structure.as_ref();
-            let (rows, last, first) =
+            let (rows, last, second) =
                 run_structure(st, &fitted.pieces, &|p| ds.t(p.start), opts).ok()?;
             let batch = me.result(opts.method.batch());
             let sigma = last.sigma();
@@ -657,8 +663,8 @@ pub fn recursive_estimates(
                         off_by_batch_sigmas: bv
                             .zip(bs)
                             .map(|(v, s)| (last.theta()[j] - v).abs() / s),
-                        causal: first.as_ref().map(|f| f.theta()[j]),
-                        causal_off_by_batch_sigmas: first
+                        second_pass: second.as_ref().map(|f| f.theta()[j]),
+                        second_pass_off_by_batch_sigmas: second
                             .as_ref()
                             .and_then(|f| bv.zip(bs).map(|(v, s)| (f.theta()[j] - v).abs() / s)),
                     }

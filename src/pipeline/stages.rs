@@ -69,7 +69,7 @@ impl RecursiveRun {
             o.lambda,
             o.forgetting.as_str(),
             if o.method == recursive::Method::Iv && o.passes == 2 {
-                ", 2 passes: the second with the first's final model as the instruments' (causal = the first, online-like pass)"
+                ", 2 passes: the figures are the first, causal pass's; `2nd pass` replays the data with its final model as the instruments'"
             } else {
                 ", 1 causal pass"
             },

@@ -538,12 +538,13 @@ pub fn recursive_csv(t: &crate::ident::recursive::Trajectory) -> Result<Vec<u8>,
     w.into_inner().map_err(|e| e.into_error().into())
 }
 
-/// The recursive estimates' ends against the batch estimates, one line a parameter (`causal`:
-/// |Δ|/σ of the first, causal pass when there were two).
+/// The recursive estimates' ends (the causal pass's) against the batch estimates, one line a
+/// parameter (`2nd pass`: |Δ|/σ of the second pass when there were two, an extra that ends at
+/// the batch IV by construction).
 pub fn recursive_table(ts: &[crate::ident::recursive::Trajectory]) -> String {
     let mut out = format!(
         "{:<16} {:<8} {:>8} {:>14} {:>12} {:>14} {:>12} {:>8} {:>8}\n",
-        "model", "param", "rows", "recursive", "σ", "batch", "σ batch", "|Δ|/σ", "causal"
+        "model", "param", "rows", "recursive", "σ", "batch", "σ batch", "|Δ|/σ", "2nd pass"
     );
     for t in ts {
         for p in &t.params {
@@ -559,7 +560,7 @@ pub fn recursive_table(ts: &[crate::ident::recursive::Trajectory]) -> String {
                 p.off_by_batch_sigmas
                     .map(|v| format!("{v:.2}"))
                     .unwrap_or_else(|| "-".into()),
-                p.causal_off_by_batch_sigmas
+                p.second_pass_off_by_batch_sigmas
                     .map(|v| format!("{v:.2}"))
                     .unwrap_or_else(|| "-".into()),
             ));

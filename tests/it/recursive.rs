@@ -6,7 +6,8 @@ use std::sync::atomic::AtomicBool;
 
 use lolo_id::ident::models::{Estimator, Models};
 use lolo_id::ident::recursive::{
-    recursive_estimates, Forgetting, Method, RecursiveEstimator, RecursiveOptions, Trajectory,
+    recursive_estimates, run_structure, Forgetting, Method, RecursiveEstimator, RecursiveOptions,
+    Trajectory,
 };
 use lolo_id::ident::Dataset;
 use lolo_id::pipeline::{estimate_models, Input};
@@ -43,7 +44,7 @@ fn fitted(models: &Models) -> Vec<&str> {
         .collect()
 }
 
-/// The worst |final − batch|/σ_batch of a trajectory.
+/// The worst |final − batch|/σ_batch of a trajectory (its causal pass's end).
 fn worst(t: &Trajectory) -> f64 {
     t.params
         .iter()
@@ -51,17 +52,32 @@ fn worst(t: &Trajectory) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// The end of one causal pass of RIV over `model`'s rows, computed alone (`--passes 1`).
+fn causal_end(ds: &Dataset, models: &Models, model: &str) -> Vec<f64> {
+    let f = models.get(model).unwrap().fitted.as_ref().unwrap();
+    let one = RecursiveOptions {
+        passes: 1,
+        ..RecursiveOptions::default()
+    };
+    let (_, e, second) =
+        run_structure(f.structure.as_ref(), &f.pieces, &|p| ds.t(p.start), &one).unwrap();
+    assert!(second.is_none());
+    e.theta().to_vec()
+}
+
 #[test]
-fn recursive_iv_ends_within_one_batch_sigma_on_a_noise_free_log() {
-    // The test: λ = 1 (all data alike), RIV in two passes (the default of
-    // `estimate --recursive`): every parameter of every model ends within one batch σ of the
-    // batch IV (0.02 σ measured). The first, causal pass — the auxiliary model on the RLS
-    // estimate of the moment, as online — does so too for every model but yaw, whose
-    // structure misses the truth's sway coupling: each maneuver alone gives parameters 40 σ
-    // apart, batch LS and batch IV are 14 σ apart, and instruments from an estimate still
-    // learning the differential-drive maneuvers settle at their own compromise, about 3 σ
-    // from the batch IV. The causal yaw is held to 4 σ and to 0.3 of the LS–IV distance (in
-    // batch σ, over all its parameters; 0.21 measured).
+fn recursive_iv_reports_its_causal_pass_within_one_batch_sigma_on_a_noise_free_log() {
+    // The recursive figure is the first, causal pass's (the auxiliary model on the RLS
+    // estimate of the moment, as online), with λ = 1 and the default two passes of
+    // `estimate --recursive`: its end is the end of a one-pass run, exactly. It ends within
+    // one batch σ of the batch IV for every model but yaw, whose structure misses the truth's
+    // sway coupling: each maneuver alone gives parameters 40 σ apart, batch LS and batch IV
+    // are 14 σ apart, and instruments from an estimate still learning the differential-drive
+    // maneuvers settle at their own compromise, about 3 σ from the batch IV. The causal yaw
+    // is held to 4 σ and to 0.3 of the LS–IV distance (in batch σ, over all its parameters;
+    // 0.21 measured). The second pass (the first's final RLS model, i.e. the batch LS, as the
+    // instruments' model: the batch IV's own instruments) is an extra that ends near the batch
+    // IV by construction (0.12 σ at most measured, heave); it is printed, and held to 1 σ.
     let (ds, models) = noise_free("recursive-clean");
     let ts = recursive_estimates(&ds, &models, &RecursiveOptions::default()).unwrap();
     assert_eq!(
@@ -69,31 +85,30 @@ fn recursive_iv_ends_within_one_batch_sigma_on_a_noise_free_log() {
         fitted(&models),
         "a trajectory for every model"
     );
-    let mut overall: f64 = 0.0;
-    let mut causal: f64 = 0.0;
+    let (mut causal, mut second): (f64, f64) = (0.0, 0.0);
     for t in &ts {
-        let w = worst(t);
-        overall = overall.max(w);
-        for p in &t.params {
+        let alone = causal_end(&ds, &models, &t.model);
+        for (p, a) in t.params.iter().zip(&alone) {
             assert!(
-                p.off_by_batch_sigmas.is_some_and(|v| v <= 1.0),
-                "{} {}: RIV {} batch IV {:?} ± {:?}",
+                p.last == *a,
+                "{} {}: the reported end {} is not the causal pass's {a}",
                 t.model,
                 p.name,
-                p.last,
-                p.batch,
-                p.batch_std_err
+                p.last
             );
         }
-        let c = t
+        let c = worst(t);
+        let s = t
             .params
             .iter()
-            .map(|p| p.causal_off_by_batch_sigmas.unwrap_or(f64::INFINITY))
+            .map(|p| p.second_pass_off_by_batch_sigmas.unwrap_or(f64::INFINITY))
             .fold(0.0, f64::max);
+        second = second.max(s);
         println!(
-            "{}: RIV ends within {w:.2} σ of the batch IV (causal pass {c:.2} σ)",
+            "{}: the causal RIV ends within {c:.2} σ of the batch IV (2nd pass {s:.3} σ)",
             t.model
         );
+        assert!(s <= 1.0, "{}: 2nd pass {s:.3} σ", t.model);
         if t.model == "yaw" {
             let me = models.get("yaw").unwrap();
             let (ls, iv) = (
@@ -106,7 +121,7 @@ fn recursive_iv_ends_within_one_batch_sigma_on_a_noise_free_log() {
                     .sum::<f64>()
                     .sqrt()
             };
-            let share = norm(&|j| t.params[j].causal.unwrap() - iv.params[j].value)
+            let share = norm(&|j| t.params[j].last - iv.params[j].value)
                 / norm(&|j| ls.params[j].value - iv.params[j].value);
             println!("yaw: causal RIV − IV is {share:.2} of LS − IV");
             assert!(share < 0.3, "yaw: causal RIV − IV is {share:.2} of LS − IV");
@@ -114,14 +129,20 @@ fn recursive_iv_ends_within_one_batch_sigma_on_a_noise_free_log() {
             continue;
         }
         causal = causal.max(c);
-        assert!(
-            c <= 1.0,
-            "{}: causal pass {c:.2} σ from the batch IV",
-            t.model
-        );
+        for p in &t.params {
+            assert!(
+                p.off_by_batch_sigmas.is_some_and(|v| v <= 1.0),
+                "{} {}: causal RIV {} batch IV {:?} ± {:?}",
+                t.model,
+                p.name,
+                p.last,
+                p.batch,
+                p.batch_std_err
+            );
+        }
     }
     println!(
-        "noise-free log: RIV within {overall:.2} σ of the batch IV; the causal pass within {causal:.2} σ (yaw aside)"
+        "noise-free log: the causal RIV within {causal:.2} σ of the batch IV (yaw aside); the 2nd pass within {second:.3} σ"
     );
 }
 
