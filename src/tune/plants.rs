@@ -490,6 +490,10 @@ fn limits(m: &Models, spec: &Spec, fin_rate_identified: Option<f64>) -> VehicleL
                 "fin_rate_deg_s = {:.1} deg/s (identified from the fin feedback)",
                 r.to_degrees()
             ));
+            guessed.push(format!(
+                "fin_rate_deg_s = {:.4} deg/s: identified from the fin feedback (no limit declared: give it in [limits])",
+                r.to_degrees()
+            ));
         }
     }
     VehicleLimits {

@@ -24,3 +24,4 @@ mod stages;
 mod survey;
 mod tune;
 mod ulog;
+mod undeclared_limits;
