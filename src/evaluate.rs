@@ -18,6 +18,7 @@ pub use cases::{
 };
 pub use results::{EvaluateRun, OutputFile, ReportStep, StepGroup};
 
+use crate::base::Loop;
 use crate::pipeline::{fit, FitRun, Input};
 use crate::record::{record, RecordOptions};
 use crate::tune::spec::Spec;
@@ -83,12 +84,13 @@ pub struct Evaluation {
     pub case5_findings: Vec<laws::Finding>,
 }
 
-/// Case 5's mid-mission changes: the scenario, and the scenario of the vehicle before the
-/// change (whose fit the mission starts from).
+/// Case 5's mid-mission changes: the scenario, the scenario of the vehicle before the change
+/// (whose fit the mission starts from), and the loops the change acts on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct MidMissionChange {
     pub scenario: &'static str,
     pub before: &'static str,
+    pub acts_on: &'static [Loop],
 }
 
 /// Case 5: the vehicle changes during the mission (its scenarios and the vehicle before).
@@ -96,10 +98,15 @@ pub const CASE5: [MidMissionChange; 2] = [
     MidMissionChange {
         scenario: "case5-payload-release",
         before: "case1-mass",
+        // The mass and the pitch and yaw inertia fall back to the nominal vehicle's: surge,
+        // pitch and yaw alike.
+        acts_on: &[Loop::Speed, Loop::Depth, Loop::Heading],
     },
     MidMissionChange {
         scenario: "case5-fin-loss",
         before: "nominal",
+        // Elevator and rudder lift halved: the surge dynamics are those of before.
+        acts_on: &[Loop::Depth, Loop::Heading],
     },
 ];
 
@@ -155,6 +162,7 @@ fn run_case5(
         };
         let c = case5::Case5 {
             scenario,
+            acts_on: change.acts_on,
             before: before_run,
             before_dir: &opts.dir.join(format!("{before}.fit")),
         };

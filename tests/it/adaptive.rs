@@ -266,40 +266,6 @@ fn an_excited_run_applies_checked_rate_limited_updates() {
     }
 }
 
-/// Evaluation case 5: a payload released and fin lift lost during the transect, flown
-/// adaptively; 1200 s after the change the adaptive gains follow the design's response more
-/// closely than the fixed nominal gains in every loop, and the three strategies are in case5.csv.
-#[test]
-fn case_5_adaptive_gains_beat_the_fixed_ones_after_a_mid_mission_change() {
-    let dir = tmp("adaptive-case5");
-    let (ok, stdout, err) = run(&["evaluate", "--cases", "5", "-o", dir.to_str().unwrap()]);
-    assert!(ok, "{stdout}\n{err}");
-    for scenario in ["case5-payload-release", "case5-fin-loss"] {
-        assert!(
-            stdout.contains(&format!("**holds** — case 5, {scenario}")),
-            "{stdout}"
-        );
-    }
-    let mut r = csv::Reader::from_path(dir.join("case5.csv")).unwrap();
-    let rows: Vec<csv::StringRecord> = r.records().map(|x| x.unwrap()).collect();
-    // Two scenarios × three loops × three strategies.
-    assert_eq!(rows.len(), 18, "{rows:?}");
-    let nise = |scenario: &str, lp: &str, strategy: &str| -> f64 {
-        rows.iter()
-            .find(|x| &x[0] == scenario && &x[2] == lp && &x[3] == strategy)
-            .map(|x| x[4].parse().unwrap())
-            .unwrap()
-    };
-    for scenario in ["case5-payload-release", "case5-fin-loss"] {
-        for lp in ["speed", "depth", "heading"] {
-            assert!(
-                nise(scenario, lp, "adaptive") < nise(scenario, lp, "fixed nominal"),
-                "{scenario} {lp}"
-            );
-        }
-    }
-}
-
 /// A failed sensor (the DVL's velocity NaN, as a driver publishes it without bottom lock): the
 /// speed loop cannot estimate, so every one of its decisions says so and its fixed gains are
 /// flown to the end, while the loops whose sensors work still adapt.

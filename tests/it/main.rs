@@ -8,6 +8,7 @@ mod common;
 mod adaptive;
 mod architecture;
 mod calibration;
+mod evaluate;
 mod fuzz;
 mod identify;
 mod large_bags;
