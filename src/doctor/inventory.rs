@@ -2,7 +2,7 @@
 //! count, rate, time range, gaps and the messages stored out of log-time order.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use serde::Serialize;
 
@@ -22,9 +22,6 @@ pub struct FileReport {
     pub path: PathBuf,
     /// The file's format (`MCAP`, `ROS 1 bag`, `ROS 2 bag (sqlite3)`, `PX4 ULog`).
     pub format: String,
-    /// The MCAP that was read: the file itself, or its temporary conversion.
-    #[serde(skip)]
-    pub mcap_path: PathBuf,
     pub bytes: u64,
     /// Read through the summary's index (else linearly: no or a damaged summary).
     pub indexed: bool,
@@ -87,38 +84,28 @@ fn median(v: &mut [f64]) -> Option<f64> {
 }
 
 /// Counts, per topic, the messages whose log time is earlier than the previous message's
-/// in file order. The mcap crate's linear stream is used because it keeps the file's order
-/// (the reader sorts); a file it cannot stream is said so, not failed.
-fn file_order(path: &Path, times: &mut BTreeMap<String, Times>) -> Option<String> {
-    let data = match std::fs::read(path) {
-        Ok(d) => d,
-        Err(e) => return Some(format!("{}: {e}", path.display())),
-    };
-    let stream = match mcap::MessageStream::new(&data) {
-        Ok(s) => s,
-        Err(e) => return Some(e.to_string()),
-    };
+/// in file order, walking the reader's blocks in the order the file stores them (one chunk in
+/// memory at a time); says why the order could not be checked everywhere, if it could not.
+fn file_order(log: &McapLog, times: &mut BTreeMap<String, Times>) -> Option<String> {
     let mut last: BTreeMap<u16, u64> = BTreeMap::new();
-    for m in stream {
-        let m = match m {
-            Ok(m) => m,
-            Err(e) => return Some(format!("stopped at a damaged record: {e}")),
-        };
-        let prev = last.insert(m.channel.id, m.log_time);
+    let skipped = log.walk_file_order(&mut |m| {
+        let prev = last.insert(m.channel_id, m.log_time);
         if let Some(p) = prev.filter(|p| m.log_time < *p) {
-            let t = times.entry(m.channel.topic.clone()).or_default();
+            let t = times.entry(m.topic.to_string()).or_default();
             t.backwards += 1;
             if p - m.log_time > t.largest_backward_ns {
                 t.largest_backward_ns = p - m.log_time;
                 t.backward_at_ns = Some(m.log_time);
             }
         }
-    }
-    None
+    });
+    (skipped > 0).then(|| {
+        format!("{skipped} damaged blocks were skipped (see the warnings): the order of their messages is unchecked")
+    })
 }
 
-/// What the files hold, read in two passes: per file, its topics, schemas, metadata and
-/// message times in log-time order; then the order of messages in each file.
+/// What the files hold, read per file in two walks: its topics, schemas, metadata and
+/// message times in log-time order; then the order of its messages in the file.
 pub(super) struct Inventory {
     pub(super) files: Vec<FileReport>,
     times: BTreeMap<String, Times>,
@@ -137,25 +124,21 @@ impl Inventory {
             statuses: BTreeMap::new(),
             problems: Vec::new(),
         };
-        // Pass 1, per file: topics, schemas, metadata, message times in log-time order.
-        {
-            let logs = paths
-                .iter()
-                .map(McapLog::open)
-                .collect::<Result<Vec<_>, _>>()?;
-            let mut unreadable: BTreeMap<String, String> = BTreeMap::new();
-            for log in &logs {
-                let readable = inv.add_topics(log, &mut unreadable);
-                inv.add_times(log, &readable);
-                inv.files.push(file_report(log));
-            }
-            inv.statuses = check_sources(&logs, map, &unreadable);
-            // Pass 2 (with the logs still open: a converted log's MCAP lives as long as its
-            // log): the order of messages in each file.
-            for f in inv.files.iter_mut() {
-                f.order_unchecked = file_order(&f.mcap_path, &mut inv.times);
-            }
+        let logs = paths
+            .iter()
+            .map(McapLog::open)
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut unreadable: BTreeMap<String, String> = BTreeMap::new();
+        for log in &logs {
+            let readable = inv.add_topics(log, &mut unreadable);
+            inv.add_times(log, &readable);
+            let order_unchecked = file_order(log, &mut inv.times);
+            inv.files.push(FileReport {
+                order_unchecked,
+                ..file_report(log)
+            });
         }
+        inv.statuses = check_sources(&logs, map, &unreadable);
         for t in inv.times.values_mut() {
             t.times.sort_unstable();
         }
@@ -248,7 +231,6 @@ fn file_report(log: &McapLog) -> FileReport {
     FileReport {
         path: log.path().to_path_buf(),
         format: log.format().name().to_string(),
-        mcap_path: log.mcap_path().to_path_buf(),
         bytes: std::fs::metadata(log.path()).map(|m| m.len()).unwrap_or(0),
         indexed: log.is_indexed(),
         warnings: log.warnings(),

@@ -98,24 +98,7 @@ pub fn write_big_bag(src: &Path, dst: &Path, target_bytes: u64) -> BigBag {
                 .expect("writing an image");
             bag.images += 1;
         }
-        let ch = &m.channel;
-        let cid = match channels.get(&ch.id) {
-            Some(c) => *c,
-            None => {
-                let sid = match &ch.schema {
-                    Some(s) => *schemas.entry(s.id).or_insert_with(|| {
-                        w.add_schema(&s.name, &s.encoding, &s.data)
-                            .expect("a schema")
-                    }),
-                    None => 0,
-                };
-                let c = w
-                    .add_channel(sid, &ch.topic, &ch.message_encoding, &ch.metadata)
-                    .expect("a channel");
-                channels.insert(ch.id, c);
-                c
-            }
-        };
+        let cid = channel_of(&mut w, &m.channel, &mut channels, &mut schemas);
         let header = mcap::records::MessageHeader {
             channel_id: cid,
             sequence: m.sequence,
@@ -135,6 +118,80 @@ pub fn write_big_bag(src: &Path, dst: &Path, target_bytes: u64) -> BigBag {
     bag.bytes = std::fs::metadata(dst).expect("the large bag").len();
     bag.image_hz = bag.images as f64 / (duration_ns * 1e-9);
     bag
+}
+
+/// Writes to `dst` every message of `src` (in its order, on channels of the same topics and
+/// schemas, with its metadata) in about `chunks` chunks of a message or two each, uncompressed:
+/// a bag whose chunk index is as long as a day's recording with small chunks. Returns the
+/// chunks written and the size of the file, bytes.
+pub fn write_many_chunks(src: &Path, dst: &Path, chunks: u64) -> (u64, u64) {
+    let data = std::fs::read(src).expect("reading the source log");
+    let source = McapLog::open(src).expect("opening the source log");
+    let total: u64 = source.topics().iter().map(|t| t.count).sum();
+    let file = std::fs::File::create(dst).expect("creating the bag");
+    let opts = mcap::WriteOptions::new()
+        .profile("ros2")
+        .compression(None)
+        .chunk_size(None);
+    let mut w = opts
+        .create(BufWriter::with_capacity(1 << 20, file))
+        .expect("an mcap writer");
+    let (mut channels, mut schemas) = (BTreeMap::new(), BTreeMap::new());
+    let mut written = 0u64;
+    for (i, m) in mcap::MessageStream::new(&data)
+        .expect("reading the source log")
+        .enumerate()
+    {
+        let m = m.expect("a message of the source log");
+        let cid = channel_of(&mut w, &m.channel, &mut channels, &mut schemas);
+        let header = mcap::records::MessageHeader {
+            channel_id: cid,
+            sequence: m.sequence,
+            log_time: m.log_time,
+            publish_time: m.publish_time,
+        };
+        w.write_to_known_channel(&header, &m.data)
+            .expect("writing a message");
+        // End the chunk when the share of messages written reaches the next chunk's.
+        let due = (i as u64 + 1) * chunks / total.max(1);
+        if due > written {
+            w.flush().expect("ending a chunk");
+            written = due;
+        }
+    }
+    for (name, metadata) in source.metadata().expect("the source's metadata") {
+        w.write_metadata(&mcap::records::Metadata { name, metadata })
+            .expect("writing metadata");
+    }
+    let summary = w.finish().expect("finishing the bag");
+    drop(w);
+    let bytes = std::fs::metadata(dst).expect("the bag").len();
+    (summary.chunk_indexes.len() as u64, bytes)
+}
+
+/// The channel of `dst` for the source channel `ch`, added (with its schema) at its first
+/// message.
+fn channel_of<W: std::io::Write + std::io::Seek>(
+    w: &mut mcap::Writer<W>,
+    ch: &mcap::Channel,
+    channels: &mut BTreeMap<u16, u16>,
+    schemas: &mut BTreeMap<u16, u16>,
+) -> u16 {
+    if let Some(c) = channels.get(&ch.id) {
+        return *c;
+    }
+    let sid = match &ch.schema {
+        Some(s) => *schemas.entry(s.id).or_insert_with(|| {
+            w.add_schema(&s.name, &s.encoding, &s.data)
+                .expect("a schema")
+        }),
+        None => 0,
+    };
+    let c = w
+        .add_channel(sid, &ch.topic, &ch.message_encoding, &ch.metadata)
+        .expect("a channel");
+    channels.insert(ch.id, c);
+    c
 }
 
 /// How the bag is written: the mcap crate's defaults (1 MiB chunks) with zstd.

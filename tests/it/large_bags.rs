@@ -1,30 +1,47 @@
 //! Bounded memory on a large bag (issue 12): a bag generated here ([`write_big_bag`]: the
-//! shipped log's topics sharing every chunk with 1 MiB camera images, about 1 GB, or
-//! `LOLO_ID_LARGE_BAG_MB`) is read by the binary in well under [`PEAK_RSS_LIMIT`] of resident
-//! memory, gives the models the shipped log alone gives, and, cut in the middle, still yields
-//! every message of the chunks before the cut. The file lives in a temporary folder and is
-//! removed at the end. The figures for a 10 GB bag: `cargo bench --bench large_bag`.
+//! shipped log's topics sharing every chunk with 1 MiB camera images, about 500 MB, or
+//! `LOLO_ID_LARGE_BAG_MB`) is read by every command that reads a log (doctor, segment,
+//! estimate, fit, survey) in well under [`PEAK_RSS_LIMIT`] of resident memory, gives the
+//! models the shipped log alone gives, and, cut in the middle, still yields every message of
+//! the chunks before the cut; a bag of 200 000 small chunks is read with a chunk index of a
+//! few dozen bytes a chunk. The files live in a temporary folder and are removed at the end
+//! (kept, and named, with `LOLO_ID_KEEP_BAGS` set). The figures for a 10 GB bag:
+//! `cargo bench --bench large_bag`.
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
 use lolo_id::log::reader::McapLog;
 
-use crate::big_bag::{run_measured, write_big_bag, BigBag, Measured, IMAGE_TOPIC};
+use crate::big_bag::{
+    run_measured, write_big_bag, write_many_chunks, BigBag, Measured, IMAGE_TOPIC,
+};
 use crate::common::{bin, shipped_log, tmp};
 
 /// The issue's goal for a 10 GB bag; the reader's resident set does not grow with the size of
-/// the chunks, so a 1 GB bag must stay under it too (`estimate` peaks at about 41 MB here;
-/// before, the reader held the whole file, 1 GB).
+/// the file, so a 500 MB bag must stay under it too (`estimate` peaks at about 44 MB here;
+/// before, the reader held the whole file; `doctor` held it until issue 20: 485–503 MB on a
+/// 466 MB bag).
 const PEAK_RSS_LIMIT: u64 = 250_000_000;
 
-/// Size of the generated bag: 1 GB by default, a few seconds to write and to read.
+/// Size of the generated bag: 500 MB by default (above the limit, so that a command holding
+/// the file would fail), a few seconds to write and to read.
 fn bag_bytes() -> u64 {
     std::env::var("LOLO_ID_LARGE_BAG_MB")
         .ok()
         .and_then(|v| v.parse::<u64>().ok())
-        .unwrap_or(1000)
+        .unwrap_or(500)
         * 1_000_000
+}
+
+/// Removes the test's folder, unless `LOLO_ID_KEEP_BAGS` is set (to measure other builds on
+/// the same files).
+fn remove(dir: &Path) {
+    if std::env::var_os("LOLO_ID_KEEP_BAGS").is_some() {
+        eprintln!("kept {}", dir.display());
+    } else {
+        let _ = std::fs::remove_dir_all(dir);
+    }
 }
 
 /// `lolo-id ARGS`, measured.
@@ -105,23 +122,55 @@ fn a_large_bag_is_read_in_bounded_memory_and_gives_the_shipped_logs_models() {
     let small = dir.join("run.mcap");
     std::fs::copy(shipped_log(), &small).unwrap();
 
-    // Estimate from both: the images change nothing, and the large bag's memory stays small.
+    // Estimate from both: the images change nothing.
     let (small_models, big_models) = (dir.join("run.models.json"), dir.join("big.models.json"));
     let s = |p: &Path| p.to_str().unwrap().to_string();
     lolo_id(
         "estimate-shipped",
         &["estimate", &s(&small), "-o", &s(&small_models)],
     );
-    let m = lolo_id(
-        "estimate-large",
-        &["estimate", &s(&big), "-o", &s(&big_models)],
-    );
-    assert!(
-        m.peak_rss < PEAK_RSS_LIMIT,
-        "estimate on a {} MB bag peaked at {} MB resident",
-        bag.bytes / 1_000_000,
-        m.peak_rss / 1_000_000
-    );
+    // Every command that reads a log, on the large bag: its memory stays small.
+    let out = |name: &str| s(&dir.join(name));
+    let commands: [(&str, Vec<String>); 5] = [
+        ("doctor", vec!["doctor".into(), s(&big)]),
+        (
+            "segment",
+            vec![
+                "segment".into(),
+                s(&big),
+                "-o".into(),
+                out("big.segments.json"),
+            ],
+        ),
+        (
+            "estimate",
+            vec!["estimate".into(), s(&big), "-o".into(), s(&big_models)],
+        ),
+        (
+            "fit",
+            vec![
+                "fit".into(),
+                s(&big),
+                "-o".into(),
+                out("big.fit"),
+                "--no-rrd".into(),
+            ],
+        ),
+        (
+            "survey",
+            vec!["survey".into(), s(&big), "-o".into(), out("survey")],
+        ),
+    ];
+    for (name, args) in &commands {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let m = lolo_id(&format!("{name}-large"), &args);
+        assert!(
+            m.peak_rss < PEAK_RSS_LIMIT,
+            "{name} on a {} MB bag peaked at {} MB resident",
+            bag.bytes / 1_000_000,
+            m.peak_rss / 1_000_000
+        );
+    }
     assert!(
         models_without_provenance(&small_models) == models_without_provenance(&big_models),
         "the models of the large bag differ from the shipped log's"
@@ -160,5 +209,47 @@ fn a_large_bag_is_read_in_bounded_memory_and_gives_the_shipped_logs_models() {
     assert!(expected.values().all(|&n| n > 0), "{expected:?}");
     assert_eq!(got, expected, "messages of the chunks before the cut");
     drop(log);
-    let _ = std::fs::remove_dir_all(&dir);
+    remove(&dir);
+}
+
+/// Chunks of the bag of many small chunks.
+const MANY_CHUNKS: u64 = 200_000;
+
+/// What `estimate` may keep a chunk at its peak, bytes: the reader's entry (its place,
+/// times, sizes and channels), what opening reads of it (the summary's entry, transient), and
+/// the read's list of chunks.
+const BYTES_PER_CHUNK_LIMIT: f64 = 120.0;
+
+#[test]
+fn a_bag_of_200k_small_chunks_is_read_with_a_compact_chunk_index() {
+    let dir = tmp("many-chunks");
+    let many = dir.join("many.mcap");
+    let (chunks, bytes) = write_many_chunks(&shipped_log(), &many, MANY_CHUNKS);
+    eprintln!("many chunks: {chunks} chunks, {:.0} MB", bytes as f64 / 1e6);
+    assert!(
+        chunks.abs_diff(MANY_CHUNKS) < MANY_CHUNKS / 100,
+        "{chunks} chunks"
+    );
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let out = |name: &str| s(&dir.join(name));
+    // The same messages in the shipped log's 1 MiB chunks (a few dozen), then in 200 k.
+    let few = lolo_id(
+        "estimate-shipped",
+        &["estimate", &s(&shipped_log()), "-o", &out("few.json")],
+    );
+    let m = lolo_id(
+        "estimate-many",
+        &["estimate", &s(&many), "-o", &out("many.json")],
+    );
+    let per_chunk = (m.peak_rss as f64 - few.peak_rss as f64) / chunks as f64;
+    eprintln!(
+        "estimate: peak resident {:.0} MB with {chunks} chunks, {:.0} MB with the shipped log's: {per_chunk:.0} bytes a chunk",
+        m.peak_rss as f64 / 1e6,
+        few.peak_rss as f64 / 1e6
+    );
+    assert!(
+        per_chunk < BYTES_PER_CHUNK_LIMIT,
+        "estimate keeps {per_chunk:.0} bytes a chunk"
+    );
+    remove(&dir);
 }

@@ -14,7 +14,7 @@ const MAX_PLAUSIBLE_CHUNK: u64 = 1 << 30;
 /// decompressed.
 #[derive(Debug, Clone)]
 pub(super) struct ChunkSizes {
-    pub(super) compression: String,
+    pub(super) compression: std::sync::Arc<str>,
     pub(super) compressed: u64,
     pub(super) uncompressed: u64,
 }
@@ -37,7 +37,7 @@ pub(super) fn chunk_records(
     let compressed = r.u64("compressed size")?;
     let payload = r.bytes(compressed, "compressed records")?;
     if let Some(ix) = index {
-        if ix.compression != compression
+        if *ix.compression != *compression
             || ix.compressed != compressed
             || ix.uncompressed != uncompressed
         {

@@ -13,7 +13,7 @@ use super::records::{
     SchemaDef, MAGIC, RECORD_HEADER,
 };
 use super::storage::{ReleaseBehind, Storage};
-use super::{seconds, Block, Metadata, NOTHING_RECOVERED};
+use super::{seconds, Block, Metadata, Shared, NOTHING_RECOVERED};
 
 /// Top-level messages (a file written without chunks) are read in blocks of about this size.
 const LOOSE_BLOCK_BYTES: usize = 4 << 20;
@@ -66,6 +66,8 @@ struct Walk<'d> {
     loose: Option<LooseRun>,
     /// Log times of the first and last messages in the blocks listed so far.
     recovered: Option<(u64, u64)>,
+    /// The blocks' channel sets, each kept once.
+    shared: Shared,
 }
 
 /// A run of records written outside chunks (schemas, channels, messages), not yet a block.
@@ -109,6 +111,7 @@ impl<'d> Walk<'d> {
             schemas: HashMap::new(),
             loose: None,
             recovered: None,
+            shared: Shared::default(),
         }
     }
 
@@ -241,7 +244,8 @@ impl<'d> Walk<'d> {
         };
         block.start_ns = lo;
         block.end_ns = hi;
-        block.channels = Some(finds.counts.keys().copied().collect());
+        let ids: Vec<u16> = finds.counts.keys().copied().collect();
+        block.channels = Some(self.shared.channels(&ids));
         self.recovered = Some(
             self.recovered
                 .map_or((lo, hi), |(a, b)| (a.min(lo), b.max(hi))),

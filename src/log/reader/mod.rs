@@ -32,10 +32,12 @@
 //! The parts: `storage` holds the bytes (mapped, with the release of pages behind a walk),
 //! `records` parses single records, `chunk` decompresses and checks a chunk, `summary` reads
 //! the footer and the summary section, `linear_scan` walks a file without a usable summary,
-//! `open` chooses between the two, and `messages` reads the messages out in log-time order.
+//! `open` chooses between the two, `messages` reads the messages out in log-time order, and
+//! `file_order` walks them in the order the file stores them.
 
 mod chunk;
 mod crc32;
+mod file_order;
 mod linear_scan;
 mod messages;
 mod open;
@@ -59,6 +61,7 @@ use chunk::{chunk_records, ChunkSizes};
 use records::{message_header, walk_records, ChannelDef, RecordFn};
 use storage::Storage;
 
+pub use file_order::StoredMessage;
 pub use messages::{Messages, RawMessages};
 
 /// How warnings and errors say that a damaged file gave nothing.
@@ -102,13 +105,45 @@ struct Block {
     start_ns: u64,
     end_ns: u64,
     /// Sorted ids of the channels it holds messages of; `None` when the index does not say.
-    channels: Option<Vec<u16>>,
+    /// Shared with the blocks of the same channels ([`Shared`]).
+    channels: Option<Arc<[u16]>>,
     /// What the chunk index says of the chunk (compression, compressed and uncompressed
     /// sizes), checked against the chunk's own header before decompressing.
     indexed: Option<ChunkSizes>,
     /// Whether open already read it whole (a linear scan that decompressed it), so that
     /// reads need not report again what open reported.
     checked: bool,
+}
+
+/// The channel sets and compression names of the blocks, each kept once however many blocks
+/// share it: a day's bag has hundreds of thousands of chunks and a handful of distinct ones,
+/// so that a block costs its fixed-size fields alone (docs/results.md, "Large bags").
+#[derive(Debug, Default)]
+struct Shared {
+    sets: HashSet<Arc<[u16]>>,
+    names: HashSet<Arc<str>>,
+}
+
+impl Shared {
+    /// The shared copy of the sorted channel ids `ids`.
+    fn channels(&mut self, ids: &[u16]) -> Arc<[u16]> {
+        if let Some(s) = self.sets.get(ids) {
+            return s.clone();
+        }
+        let s: Arc<[u16]> = ids.into();
+        self.sets.insert(s.clone());
+        s
+    }
+
+    /// The shared copy of the name `name`.
+    fn name(&mut self, name: &str) -> Arc<str> {
+        if let Some(s) = self.names.get(name) {
+            return s.clone();
+        }
+        let s: Arc<str> = name.into();
+        self.names.insert(s.clone());
+        s
+    }
 }
 
 /// Warnings, and the blocks already reported as damaged (a damaged chunk found while

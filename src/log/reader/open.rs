@@ -190,7 +190,7 @@ impl McapLog {
 
 /// The summary section the footer points at; `None`, with a warning that says why the file is
 /// read linearly, when there is none or it (or the footer) is damaged.
-fn summary_of(data: &[u8], warnings: &mut Vec<String>) -> Option<Summary> {
+fn summary_of(data: &Storage, warnings: &mut Vec<String>) -> Option<Summary> {
     match read_footer(data) {
         None => {
             warnings.push(
@@ -232,7 +232,7 @@ fn blocks_of_index(
     data_end: usize,
     warnings: &mut Vec<String>,
 ) -> Vec<Block> {
-    let mut blocks = Vec::new();
+    let mut blocks = Vec::with_capacity(chunk_indexes.len());
     let mut behind = ReleaseBehind::new(data);
     for ci in chunk_indexes {
         behind.at(usize::try_from(ci.chunk_start_offset).unwrap_or(usize::MAX));
@@ -243,8 +243,7 @@ fn blocks_of_index(
                 chunk: true,
                 start_ns: ci.start_ns,
                 end_ns: ci.end_ns,
-                channels: (!ci.message_index_offsets.is_empty())
-                    .then(|| ci.message_index_offsets.iter().map(|&(id, _)| id).collect()),
+                channels: (!ci.channels.is_empty()).then(|| ci.channels.clone()),
                 indexed: Some(ChunkSizes {
                     compression: ci.compression.clone(),
                     compressed: ci.compressed_size,

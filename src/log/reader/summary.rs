@@ -12,6 +12,7 @@ use super::records::{
     RECORD_HEADER,
 };
 use super::storage::{ReleaseBehind, Storage};
+use super::Shared;
 
 /// The footer record (opcode, length, summary start, summary offset start, summary CRC).
 const FOOTER_RECORD: usize = RECORD_HEADER + 8 + 8 + 4;
@@ -58,17 +59,18 @@ pub(super) fn read_footer(data: &[u8]) -> Option<Result<Footer, String>> {
     Some(parsed)
 }
 
-/// A chunk index record.
+/// A chunk index record, in fixed-size fields (the channel set and compression shared).
 #[derive(Debug)]
 pub(super) struct ChunkIndexRec {
     pub(super) start_ns: u64,
     pub(super) end_ns: u64,
     pub(super) chunk_start_offset: u64,
     chunk_length: u64,
-    /// `(channel id, offset of its message index record)`, sorted by channel id: a vector,
-    /// not a map, as a bag of tens of GB has tens of thousands of these.
-    pub(super) message_index_offsets: Vec<(u16, u64)>,
-    pub(super) compression: String,
+    /// Sorted ids of the channels its message index offsets name (empty: it names none).
+    pub(super) channels: Arc<[u16]>,
+    /// Length of the message index records that follow the chunk, bytes.
+    message_index_length: u64,
+    pub(super) compression: Arc<str>,
     pub(super) compressed_size: u64,
     pub(super) uncompressed_size: u64,
 }
@@ -99,11 +101,10 @@ impl Summary {
     pub(super) fn is_usable(&self) -> bool {
         !self.chunk_indexes.is_empty()
             && !self.channels.is_empty()
-            && self.chunk_indexes.iter().all(|ci| {
-                ci.message_index_offsets
-                    .iter()
-                    .all(|(id, _)| self.channels.contains_key(id))
-            })
+            && self
+                .chunk_indexes
+                .iter()
+                .all(|ci| ci.channels.iter().all(|id| self.channels.contains_key(id)))
     }
 
     /// Per-channel message counts from the statistics, else from the message indexes (whose
@@ -117,26 +118,36 @@ impl Summary {
         let mut counts = BTreeMap::new();
         let mut behind = ReleaseBehind::new(data);
         for ci in &self.chunk_indexes {
-            if ci.message_index_offsets.is_empty() {
+            if ci.channels.is_empty() {
                 return None;
             }
-            for &(id, offset) in &ci.message_index_offsets {
-                behind.at(usize::try_from(offset).ok()?);
-                let (opcode, body, _) = record_at(data, usize::try_from(offset).ok()?)?;
+            // The message index records follow the chunk (where every writer puts them; a
+            // file that has them elsewhere is counted by reading its chunks instead).
+            let start =
+                usize::try_from(ci.chunk_start_offset.checked_add(ci.chunk_length)?).ok()?;
+            let end = start.checked_add(usize::try_from(ci.message_index_length).ok()?)?;
+            let section = data.get(start..end)?;
+            let mut pos = 0;
+            while pos < section.len() {
+                behind.at(start + pos);
+                let (opcode, body, next) = record_at(section, pos)?;
                 let mut r = Rd::new(body);
-                if opcode != op::MESSAGE_INDEX || r.u16("").ok()? != id {
+                let id = r.u16("").ok()?;
+                if opcode != op::MESSAGE_INDEX || ci.channels.binary_search(&id).is_err() {
                     return None;
                 }
                 let bytes = r.u32("").ok()?;
                 *counts.entry(id).or_default() += u64::from(bytes) / 16;
+                pos = next;
             }
         }
         Some(counts)
     }
 }
 
-/// Reads the summary section the footer points at, checking its CRC.
-pub(super) fn read_summary(data: &[u8], f: &Footer) -> Result<Summary, String> {
+/// Reads the summary section the footer points at, checking its CRC. The pages of the
+/// section are released as it is read (a bag of 200 000 chunks has a summary of 20 MB).
+pub(super) fn read_summary(data: &Storage, f: &Footer) -> Result<Summary, String> {
     let start = f.summary_start as usize;
     if f.crc != 0 {
         // Over the summary and the footer up to its CRC field.
@@ -147,6 +158,7 @@ pub(super) fn read_summary(data: &[u8], f: &Footer) -> Result<Summary, String> {
                 f.crc
             ));
         }
+        data.release(start..f.at);
     }
     let mut s = Summary {
         data_end: start,
@@ -157,9 +169,11 @@ pub(super) fn read_summary(data: &[u8], f: &Footer) -> Result<Summary, String> {
         metadata_indexes: Vec::new(),
     };
     let section = &data[start..f.at];
+    let (mut shared, mut behind) = (Shared::default(), ReleaseBehind::new(data));
     let mut pos = 0;
     while pos < section.len() {
         let at = start + pos;
+        behind.at(at);
         let (opcode, body, next) = record_at(section, pos)
             .ok_or_else(|| format!("the record at byte {at} runs past the footer"))?;
         let in_record = |e: String| format!("the record at byte {at}: {e}");
@@ -174,7 +188,7 @@ pub(super) fn read_summary(data: &[u8], f: &Footer) -> Result<Summary, String> {
             }
             op::CHUNK_INDEX => s
                 .chunk_indexes
-                .push(parse_chunk_index(body).map_err(in_record)?),
+                .push(parse_chunk_index(body, &mut shared).map_err(in_record)?),
             op::STATISTICS => s.stats = Some(parse_stats(body).map_err(in_record)?),
             op::METADATA_INDEX => {
                 let mut r = Rd::new(body);
@@ -189,19 +203,19 @@ pub(super) fn read_summary(data: &[u8], f: &Footer) -> Result<Summary, String> {
     Ok(s)
 }
 
-fn parse_chunk_index(body: &[u8]) -> Result<ChunkIndexRec, String> {
+fn parse_chunk_index(body: &[u8], shared: &mut Shared) -> Result<ChunkIndexRec, String> {
     let mut r = Rd::new(body);
     let start_ns = r.u64("message start time")?;
     let end_ns = r.u64("message end time")?;
     let chunk_start_offset = r.u64("chunk start offset")?;
     let chunk_length = r.u64("chunk length")?;
-    let message_index_offsets = r
+    let ids: Vec<u16> = r
         .map("message index offsets", |r| {
             Ok((r.u16("channel id")?, r.u64("offset")?))
         })?
-        .into_iter()
+        .into_keys()
         .collect();
-    let _message_index_length = r.u64("message index length")?;
+    let message_index_length = r.u64("message index length")?;
     let compression = r.string("compression")?;
     let compressed_size = r.u64("compressed size")?;
     let uncompressed_size = r.u64("uncompressed size")?;
@@ -210,8 +224,9 @@ fn parse_chunk_index(body: &[u8]) -> Result<ChunkIndexRec, String> {
         end_ns,
         chunk_start_offset,
         chunk_length,
-        message_index_offsets,
-        compression,
+        channels: shared.channels(&ids),
+        message_index_length,
+        compression: shared.name(&compression),
         compressed_size,
         uncompressed_size,
     })
