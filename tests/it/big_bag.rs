@@ -124,6 +124,8 @@ pub fn write_big_bag(src: &Path, dst: &Path, target_bytes: u64) -> BigBag {
 /// schemas, with its metadata) in about `chunks` chunks of a message or two each, uncompressed:
 /// a bag whose chunk index is as long as a day's recording with small chunks. Returns the
 /// chunks written and the size of the file, bytes.
+// benches/large_bag.rs includes this file and does not use it.
+#[allow(dead_code)]
 pub fn write_many_chunks(src: &Path, dst: &Path, chunks: u64) -> (u64, u64) {
     let data = std::fs::read(src).expect("reading the source log");
     let source = McapLog::open(src).expect("opening the source log");

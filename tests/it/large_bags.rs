@@ -222,30 +222,35 @@ const BYTES_PER_CHUNK_LIMIT: f64 = 120.0;
 
 #[test]
 fn a_bag_of_200k_small_chunks_is_read_with_a_compact_chunk_index() {
+    // The shipped log's messages written twice the same way, in 100 chunks and in 200 000:
+    // what estimate's peak grows by, per chunk, is what the reader keeps of a chunk.
     let dir = tmp("many-chunks");
-    let many = dir.join("many.mcap");
+    let (few, many) = (dir.join("few.mcap"), dir.join("many.mcap"));
+    let (few_chunks, _) = write_many_chunks(&shipped_log(), &few, 100);
     let (chunks, bytes) = write_many_chunks(&shipped_log(), &many, MANY_CHUNKS);
-    eprintln!("many chunks: {chunks} chunks, {:.0} MB", bytes as f64 / 1e6);
+    eprintln!(
+        "many chunks: {chunks} chunks, {:.0} MB (and {few_chunks} chunks)",
+        bytes as f64 / 1e6
+    );
     assert!(
         chunks.abs_diff(MANY_CHUNKS) < MANY_CHUNKS / 100,
         "{chunks} chunks"
     );
     let s = |p: &Path| p.to_str().unwrap().to_string();
     let out = |name: &str| s(&dir.join(name));
-    // The same messages in the shipped log's 1 MiB chunks (a few dozen), then in 200 k.
-    let few = lolo_id(
-        "estimate-shipped",
-        &["estimate", &s(&shipped_log()), "-o", &out("few.json")],
+    let a = lolo_id(
+        "estimate-few",
+        &["estimate", &s(&few), "-o", &out("few.json")],
     );
-    let m = lolo_id(
+    let b = lolo_id(
         "estimate-many",
         &["estimate", &s(&many), "-o", &out("many.json")],
     );
-    let per_chunk = (m.peak_rss as f64 - few.peak_rss as f64) / chunks as f64;
+    let per_chunk = (b.peak_rss as f64 - a.peak_rss as f64) / (chunks - few_chunks) as f64;
     eprintln!(
-        "estimate: peak resident {:.0} MB with {chunks} chunks, {:.0} MB with the shipped log's: {per_chunk:.0} bytes a chunk",
-        m.peak_rss as f64 / 1e6,
-        few.peak_rss as f64 / 1e6
+        "estimate: peak resident {:.1} MB with {chunks} chunks, {:.1} MB with {few_chunks}: {per_chunk:.0} bytes a chunk",
+        b.peak_rss as f64 / 1e6,
+        a.peak_rss as f64 / 1e6
     );
     assert!(
         per_chunk < BYTES_PER_CHUNK_LIMIT,

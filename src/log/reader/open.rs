@@ -6,16 +6,15 @@ use std::sync::{Arc, Mutex, PoisonError};
 
 use mcap::records::op;
 
-use super::chunk::ChunkSizes;
 use super::linear_scan::Scan;
 use super::records::{
     check_record_at, parse_metadata, record_at, ChannelDef, SchemaDef, MAGIC, RECORD_HEADER,
 };
 use super::storage::{ReleaseBehind, Storage};
-use super::summary::{check_chunk_index, read_footer, read_summary, ChunkIndexRec, Summary};
+use super::summary::{read_footer, read_summary, Summary};
 use super::ConvertedFrom;
 use super::{
-    blocks_time_range, Block, McapLog, Metadata, Notes, OpenOptions, TopicInfo, NOTHING_RECOVERED,
+    blocks_time_range, McapLog, Metadata, Notes, OpenOptions, TopicInfo, NOTHING_RECOVERED,
 };
 use crate::log::convert::{self, Format};
 use crate::log::LogError;
@@ -109,16 +108,18 @@ impl McapLog {
             data_end,
             schemas,
             channels: defs,
-            chunk_indexes,
+            mut blocks,
+            skipped,
             stats,
             metadata_indexes,
+            ..
         } = s;
+        warnings.extend(skipped);
         let mut channels = BTreeMap::new();
         for (id, ch) in defs {
             let schema = link_schema(&schemas, &ch, &mut warnings);
             channels.insert(id, ChannelDef { schema, ..ch });
         }
-        let mut blocks = blocks_of_index(&data, &chunk_indexes, data_end, &mut warnings);
         blocks.sort_by_key(|b| (b.start_ns, b.offset));
         let time_range = match &stats {
             Some(st) if st.message_count > 0 => Some((st.start_ns, st.end_ns)),
@@ -222,42 +223,6 @@ fn summary_of(data: &Storage, warnings: &mut Vec<String>) -> Option<Summary> {
             }
         },
     }
-}
-
-/// The chunks the chunk index lists, in its order; an entry that does not point at a chunk
-/// record inside the data section is skipped with a warning.
-fn blocks_of_index(
-    data: &Storage,
-    chunk_indexes: &[ChunkIndexRec],
-    data_end: usize,
-    warnings: &mut Vec<String>,
-) -> Vec<Block> {
-    let mut blocks = Vec::with_capacity(chunk_indexes.len());
-    let mut behind = ReleaseBehind::new(data);
-    for ci in chunk_indexes {
-        behind.at(usize::try_from(ci.chunk_start_offset).unwrap_or(usize::MAX));
-        match check_chunk_index(data, ci, data_end) {
-            Ok(end) => blocks.push(Block {
-                offset: ci.chunk_start_offset as usize,
-                end,
-                chunk: true,
-                start_ns: ci.start_ns,
-                end_ns: ci.end_ns,
-                channels: (!ci.channels.is_empty()).then(|| ci.channels.clone()),
-                indexed: Some(ChunkSizes {
-                    compression: ci.compression.clone(),
-                    compressed: ci.compressed_size,
-                    uncompressed: ci.uncompressed_size,
-                }),
-                checked: false,
-            }),
-            Err(e) => warnings.push(format!(
-                "the chunk index entry for byte {} is wrong ({e}): that chunk was skipped, and its messages are missing",
-                ci.chunk_start_offset
-            )),
-        }
-    }
-    blocks
 }
 
 /// Checks the leading magic, saying what the file is when it is not MCAP.

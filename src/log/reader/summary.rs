@@ -6,13 +6,14 @@ use std::sync::Arc;
 
 use mcap::records::op;
 
+use super::chunk::ChunkSizes;
 use super::crc32::crc32;
 use super::records::{
     check_record_at, parse_channel, parse_schema, record_at, ChannelDef, Rd, SchemaDef, MAGIC,
     RECORD_HEADER,
 };
 use super::storage::{ReleaseBehind, Storage};
-use super::Shared;
+use super::{Block, Shared};
 
 /// The footer record (opcode, length, summary start, summary offset start, summary CRC).
 const FOOTER_RECORD: usize = RECORD_HEADER + 8 + 8 + 4;
@@ -59,20 +60,22 @@ pub(super) fn read_footer(data: &[u8]) -> Option<Result<Footer, String>> {
     Some(parsed)
 }
 
-/// A chunk index record, in fixed-size fields (the channel set and compression shared).
+/// A chunk index record, in fixed-size fields (the channel set and compression shared). It
+/// becomes a [`Block`] as soon as it is read: the summary keeps no list of them, so that at
+/// open a chunk costs its block alone.
 #[derive(Debug)]
-pub(super) struct ChunkIndexRec {
-    pub(super) start_ns: u64,
-    pub(super) end_ns: u64,
-    pub(super) chunk_start_offset: u64,
+struct ChunkIndexRec {
+    start_ns: u64,
+    end_ns: u64,
+    chunk_start_offset: u64,
     chunk_length: u64,
     /// Sorted ids of the channels its message index offsets name (empty: it names none).
-    pub(super) channels: Arc<[u16]>,
+    channels: Arc<[u16]>,
     /// Length of the message index records that follow the chunk, bytes.
     message_index_length: u64,
-    pub(super) compression: Arc<str>,
-    pub(super) compressed_size: u64,
-    pub(super) uncompressed_size: u64,
+    compression: Arc<str>,
+    compressed_size: u64,
+    uncompressed_size: u64,
 }
 
 /// A statistics record (what this reader uses of it).
@@ -90,7 +93,14 @@ pub(super) struct Summary {
     pub(super) data_end: usize,
     pub(super) schemas: HashMap<u16, Arc<SchemaDef>>,
     pub(super) channels: BTreeMap<u16, ChannelDef>,
-    pub(super) chunk_indexes: Vec<ChunkIndexRec>,
+    /// The chunks the chunk index lists, in its order.
+    pub(super) blocks: Vec<Block>,
+    /// Why entries of the chunk index were skipped (for the warnings, if the summary is used).
+    pub(super) skipped: Vec<String>,
+    /// How many chunk index records the summary has.
+    chunk_index_records: usize,
+    /// Bytes `[start, end)` of the summary section, in the file.
+    section: (usize, usize),
     pub(super) stats: Option<Stats>,
     /// (offset, length) of each metadata record.
     pub(super) metadata_indexes: Vec<(u64, u64)>,
@@ -99,12 +109,14 @@ pub(super) struct Summary {
 impl Summary {
     /// Whether reads can go by it: it has chunk indexes, and every channel they refer to.
     pub(super) fn is_usable(&self) -> bool {
-        !self.chunk_indexes.is_empty()
+        self.chunk_index_records > 0
             && !self.channels.is_empty()
-            && self
-                .chunk_indexes
-                .iter()
-                .all(|ci| ci.channels.iter().all(|id| self.channels.contains_key(id)))
+            && self.blocks.iter().all(|b| {
+                b.channels
+                    .iter()
+                    .flat_map(|ids| ids.iter())
+                    .all(|id| self.channels.contains_key(id))
+            })
     }
 
     /// Per-channel message counts from the statistics, else from the message indexes (whose
@@ -115,34 +127,53 @@ impl Summary {
                 return Some(st.channel_message_counts.clone());
             }
         }
+        // The chunk index records are read again for where each chunk's message indexes are.
         let mut counts = BTreeMap::new();
-        let mut behind = ReleaseBehind::new(data);
-        for ci in &self.chunk_indexes {
-            if ci.channels.is_empty() {
-                return None;
+        let (mut shared, mut behind) = (Shared::default(), ReleaseBehind::new(data));
+        let (start, end) = self.section;
+        let section = data.get(start..end)?;
+        let mut pos = 0;
+        while pos < section.len() {
+            let (opcode, body, next) = record_at(section, pos)?;
+            if opcode == op::CHUNK_INDEX {
+                let ci = parse_chunk_index(body, &mut shared).ok()?;
+                message_index_counts(data, &ci, &mut counts, &mut behind)?;
             }
-            // The message index records follow the chunk (where every writer puts them; a
-            // file that has them elsewhere is counted by reading its chunks instead).
-            let start =
-                usize::try_from(ci.chunk_start_offset.checked_add(ci.chunk_length)?).ok()?;
-            let end = start.checked_add(usize::try_from(ci.message_index_length).ok()?)?;
-            let section = data.get(start..end)?;
-            let mut pos = 0;
-            while pos < section.len() {
-                behind.at(start + pos);
-                let (opcode, body, next) = record_at(section, pos)?;
-                let mut r = Rd::new(body);
-                let id = r.u16("").ok()?;
-                if opcode != op::MESSAGE_INDEX || ci.channels.binary_search(&id).is_err() {
-                    return None;
-                }
-                let bytes = r.u32("").ok()?;
-                *counts.entry(id).or_default() += u64::from(bytes) / 16;
-                pos = next;
-            }
+            pos = next;
         }
         Some(counts)
     }
+}
+
+/// Adds to `counts` the messages per channel that the message index records following the
+/// chunk of `ci` list (where every writer puts them); `None` when they are not there or do
+/// not match the entry (the chunks are then counted by reading them).
+fn message_index_counts(
+    data: &Storage,
+    ci: &ChunkIndexRec,
+    counts: &mut BTreeMap<u16, u64>,
+    behind: &mut ReleaseBehind<'_>,
+) -> Option<()> {
+    if ci.channels.is_empty() {
+        return None;
+    }
+    let start = usize::try_from(ci.chunk_start_offset.checked_add(ci.chunk_length)?).ok()?;
+    let end = start.checked_add(usize::try_from(ci.message_index_length).ok()?)?;
+    let records = data.get(start..end)?;
+    let mut pos = 0;
+    while pos < records.len() {
+        behind.at(start + pos);
+        let (opcode, body, next) = record_at(records, pos)?;
+        let mut r = Rd::new(body);
+        let id = r.u16("").ok()?;
+        if opcode != op::MESSAGE_INDEX || ci.channels.binary_search(&id).is_err() {
+            return None;
+        }
+        let bytes = r.u32("").ok()?;
+        *counts.entry(id).or_default() += u64::from(bytes) / 16;
+        pos = next;
+    }
+    Some(())
 }
 
 /// Reads the summary section the footer points at, checking its CRC. The pages of the
@@ -160,16 +191,20 @@ pub(super) fn read_summary(data: &Storage, f: &Footer) -> Result<Summary, String
         }
         data.release(start..f.at);
     }
+    let section = &data[start..f.at];
     let mut s = Summary {
         data_end: start,
         schemas: HashMap::new(),
         channels: BTreeMap::new(),
-        chunk_indexes: Vec::new(),
+        blocks: Vec::with_capacity(records_of(section, op::CHUNK_INDEX)),
+        skipped: Vec::new(),
+        chunk_index_records: 0,
+        section: (start, f.at),
         stats: None,
         metadata_indexes: Vec::new(),
     };
-    let section = &data[start..f.at];
     let (mut shared, mut behind) = (Shared::default(), ReleaseBehind::new(data));
+    let mut chunk_headers = ReleaseBehind::new(data);
     let mut pos = 0;
     while pos < section.len() {
         let at = start + pos;
@@ -186,9 +221,18 @@ pub(super) fn read_summary(data: &Storage, f: &Footer) -> Result<Summary, String
                 let (id, def) = parse_channel(body).map_err(in_record)?;
                 s.channels.insert(id, def);
             }
-            op::CHUNK_INDEX => s
-                .chunk_indexes
-                .push(parse_chunk_index(body, &mut shared).map_err(in_record)?),
+            op::CHUNK_INDEX => {
+                let ci = parse_chunk_index(body, &mut shared).map_err(in_record)?;
+                s.chunk_index_records += 1;
+                chunk_headers.at(usize::try_from(ci.chunk_start_offset).unwrap_or(usize::MAX));
+                match block_of(data, &ci, start) {
+                    Ok(b) => s.blocks.push(b),
+                    Err(e) => s.skipped.push(format!(
+                        "the chunk index entry for byte {} is wrong ({e}): that chunk was skipped, and its messages are missing",
+                        ci.chunk_start_offset
+                    )),
+                }
+            }
             op::STATISTICS => s.stats = Some(parse_stats(body).map_err(in_record)?),
             op::METADATA_INDEX => {
                 let mut r = Rd::new(body);
@@ -253,16 +297,38 @@ fn parse_stats(body: &[u8]) -> Result<Stats, String> {
     })
 }
 
-pub(super) fn check_chunk_index(
-    data: &[u8],
-    ci: &ChunkIndexRec,
-    data_end: usize,
-) -> Result<usize, String> {
-    check_record_at(
+/// How many records of `opcode` the run of records `section` has (headers only are read).
+fn records_of(section: &[u8], opcode: u8) -> usize {
+    let (mut n, mut pos) = (0, 0);
+    while let Some((op, _, next)) = record_at(section, pos) {
+        n += usize::from(op == opcode);
+        pos = next;
+    }
+    n
+}
+
+/// The block of the chunk a chunk index entry points at, checked to be a chunk record inside
+/// the data section (which ends at `data_end`).
+fn block_of(data: &[u8], ci: &ChunkIndexRec, data_end: usize) -> Result<Block, String> {
+    let end = check_record_at(
         data,
         ci.chunk_start_offset,
         ci.chunk_length,
         op::CHUNK,
         data_end,
-    )
+    )?;
+    Ok(Block {
+        offset: ci.chunk_start_offset as usize,
+        end,
+        chunk: true,
+        start_ns: ci.start_ns,
+        end_ns: ci.end_ns,
+        channels: (!ci.channels.is_empty()).then(|| ci.channels.clone()),
+        indexed: Some(ChunkSizes {
+            compression: ci.compression.clone(),
+            compressed: ci.compressed_size,
+            uncompressed: ci.uncompressed_size,
+        }),
+        checked: false,
+    })
 }

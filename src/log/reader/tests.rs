@@ -371,3 +371,109 @@ fn truncation_keeps_the_complete_chunks() {
         ]
     );
 }
+
+/// An MCAP of `/rpm` messages at the log times `chunks` (one chunk each, in that order),
+/// indexed, with or without the statistics record.
+fn chunked(chunks: &[&[u64]], statistics: bool) -> Vec<u8> {
+    let mut buf = std::io::Cursor::new(Vec::new());
+    let opts = mcap::WriteOptions::new()
+        .profile("ros2")
+        .compression(None)
+        .emit_statistics(statistics);
+    let mut w = opts.create(&mut buf).unwrap();
+    let text = schema_text("smarc_msgs/msg/ThrusterRPM").unwrap();
+    let sid = w
+        .add_schema("smarc_msgs/msg/ThrusterRPM", "ros2msg", text.as_bytes())
+        .unwrap();
+    let rpm = w
+        .add_channel(sid, "/rpm", "cdr", &Default::default())
+        .unwrap();
+    for (k, times) in chunks.iter().enumerate() {
+        for &t in times.iter() {
+            let mut c = CdrWriter::new();
+            c.i32(t as i32);
+            let header = mcap::records::MessageHeader {
+                channel_id: rpm,
+                sequence: k as u32,
+                log_time: t,
+                publish_time: t,
+            };
+            w.write_to_known_channel(&header, &c.into_bytes()).unwrap();
+        }
+        w.flush().unwrap();
+    }
+    w.finish().unwrap();
+    drop(w);
+    buf.into_inner()
+}
+
+#[test]
+fn the_file_order_walk_gives_the_messages_as_stored_and_reads_sort_them() {
+    // Chunks out of log-time order, and a message stored after a later one inside a chunk.
+    let stored: [&[u64]; 3] = [&[50, 60], &[10, 30, 20], &[70]];
+    for ignore_summary in [false, true] {
+        let log = McapLog::from_bytes_with(
+            "mem.mcap",
+            chunked(&stored, true),
+            OpenOptions { ignore_summary },
+        )
+        .unwrap();
+        let mut walked = Vec::new();
+        let skipped = log.walk_file_order(&mut |m| {
+            assert_eq!((m.topic, m.log_time), ("/rpm", m.publish_time));
+            walked.push(m.log_time);
+        });
+        assert_eq!(skipped, 0);
+        assert_eq!(
+            walked,
+            [50, 60, 10, 30, 20, 70],
+            "ignore_summary {ignore_summary}"
+        );
+        let read: Vec<u64> = log
+            .raw_messages(None)
+            .map(|m| m.unwrap().log_time)
+            .collect();
+        assert_eq!(read, [10, 20, 30, 50, 60, 70]);
+    }
+}
+
+#[test]
+fn blocks_of_the_same_channels_share_one_channel_list_and_counts_come_from_the_message_indexes() {
+    // Without the statistics record the counts come from the message indexes that follow
+    // each chunk; the chunks' channel lists and compression names are kept once.
+    let chunks: Vec<Vec<u64>> = (0..50).map(|k| vec![10 * k, 10 * k + 1]).collect();
+    let refs: Vec<&[u64]> = chunks.iter().map(|c| c.as_slice()).collect();
+    for statistics in [true, false] {
+        let log = McapLog::from_bytes("mem.mcap", chunked(&refs, statistics)).unwrap();
+        assert!(log.is_indexed());
+        assert_eq!(
+            log.topic("/rpm").map(|t| t.count),
+            Some(100),
+            "statistics {statistics}"
+        );
+        assert_eq!(log.blocks.len(), 50);
+        let first = log.blocks[0].channels.clone().unwrap();
+        assert_eq!(first.len(), 1, "one channel");
+        assert!(log
+            .blocks
+            .iter()
+            .all(|b| b.channels.as_ref().is_some_and(|c| Arc::ptr_eq(c, &first))));
+        let name = log.blocks[0].indexed.as_ref().unwrap().compression.clone();
+        assert!(log
+            .blocks
+            .iter()
+            .all(|b| Arc::ptr_eq(&b.indexed.as_ref().unwrap().compression, &name)));
+    }
+}
+
+#[test]
+fn a_block_is_a_fixed_size_entry() {
+    // What the reader keeps of a chunk: its place, log times, sizes and the shared channel
+    // list and compression name (two pointers), nothing on the heap of its own. 88 bytes on
+    // 64-bit targets; 1.6 KB a chunk was measured before, with a list of its own.
+    assert!(
+        std::mem::size_of::<Block>() <= 88,
+        "{}",
+        std::mem::size_of::<Block>()
+    );
+}
