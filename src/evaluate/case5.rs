@@ -411,3 +411,38 @@ pub fn section(rows: &[Case5Row], findings: &[Finding]) -> String {
 pub fn csv(rows: &[Case5Row]) -> anyhow::Result<Vec<u8>> {
     super::csv_of(rows)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn near_offline_allows_ten_percent_or_half_a_thousandth() {
+        // 10 % of a large nISE; 0.0005 where 10 % of it is less.
+        assert!(near_offline(0.0219, 0.02) && !near_offline(0.0221, 0.02));
+        assert!(near_offline(0.00079, 0.0003) && !near_offline(0.00081, 0.0003));
+        assert!(near_offline(0.0, 0.02));
+    }
+
+    #[test]
+    fn gain_drift_is_the_largest_relative_change_of_the_loops_gains() {
+        let offline = GainSet::nominal();
+        let mut g = offline.clone();
+        assert_eq!(gain_drift_pct(&offline, &g, Loop::Speed), 0.0);
+        g.speed.kp = offline.speed.kp * 1.1;
+        g.speed.setpoint_weight = offline.speed.setpoint_weight * 0.97;
+        let d = gain_drift_pct(&offline, &g, Loop::Speed);
+        assert!((d - 10.0).abs() < 1e-9, "{d}");
+        // The depth step flies both loops of the cascade: a change of the pitch loop counts.
+        g.pitch.kd = offline.pitch.kd * 1.25;
+        let d = gain_drift_pct(&offline, &g, Loop::Depth);
+        assert!((d - 25.0).abs() < 1e-9, "{d}");
+        assert_eq!(gain_drift_pct(&offline, &g, Loop::Heading), 0.0);
+        // A gain that leaves zero has drifted without bound.
+        let mut z = offline.clone();
+        z.heading.ki = 0.0;
+        let mut h = z.clone();
+        h.heading.ki = 1e-3;
+        assert_eq!(gain_drift_pct(&z, &h, Loop::Heading), f64::INFINITY);
+    }
+}
