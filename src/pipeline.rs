@@ -166,7 +166,11 @@ pub fn default_fit_dir(log: &Path) -> PathBuf {
     log.with_file_name(format!("{stem}.fit"))
 }
 
-/// segment → estimate → tune → gains, every stage's output written into `dir`.
+/// The overview as a picture, in the fit's folder (docs/guide/report.md).
+pub const SUMMARY_PICTURE: &str = "summary.svg";
+
+/// segment → estimate → tune → gains, every stage's output written into `dir`, with the
+/// overview as a picture (`summary.svg`).
 pub fn fit(
     input: &Input,
     dir: &Path,
@@ -192,6 +196,12 @@ pub fn fit(
     put(
         "verification.csv",
         crate::report::tables::verification_csv(&tuned)?,
+    )?;
+    let overview = crate::report::overview::Overview::of(Some(&models), Some(&tuned));
+    let title = format!("lolo-id fit {}", dataset.source);
+    put(
+        SUMMARY_PICTURE,
+        crate::report::summary_svg::svg(&overview, &title)?.into_bytes(),
     )?;
     written.extend(crate::tune::output::write_gains(
         dir, &tuned, &models, previous,

@@ -253,6 +253,13 @@ impl FitRun {
             tables::structure_line(&self.models)
         ));
         out.push_str(&tables::tune_summary(&self.tuned));
+        if let Some(p) = self
+            .written
+            .iter()
+            .find(|p| p.ends_with(super::SUMMARY_PICTURE))
+        {
+            out.push_str(&format!("overview picture: {}\n", p.display()));
+        }
         for w in self.models.warnings.iter().take(5) {
             out.push_str(&format!("warning: {w}\n"));
         }

@@ -4,6 +4,7 @@
 //!
 //! | path | what |
 //! |---|---|
+//! | `/overview/models/<model>/heldout_<j>`, `/overview/steps/<loop>/{reference,model,truth}`, `/overview/{gains,refusals}` | the Overview tab, first: each model's held-out output measured and simulated, each loop's step on the model and the truth, the gains with margins, the refusals (`super::overview`) |
 //! | `/signals/{propellers,fins,velocity,rates,attitude,depth,position}` | the raw signals on the log's time (timeline `time`), one series per signal (commands and feedback together), deg and deg/s for angles |
 //! | `/signals/maneuver` | the active maneuver kind (0 none, 1 speed, 2 pitch, 3 yaw, 4 differential), and its start/end as text |
 //! | `/models/<model>/maneuver_<i>/estimation` (measured, simulated, residual) and `…/heldout` | measured against simulated output, on estimation and held-out data |
@@ -16,10 +17,6 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-use rerun::blueprint::{
-    Blueprint, BlueprintActivation, ContainerLike, Grid, Spatial3DView, Tabs, TextDocumentView,
-    TimeSeriesView, Vertical,
-};
 use rerun::{RecordingStream, RecordingStreamBuilder, TimeColumn};
 
 use crate::base::format::MarkdownTable;
@@ -30,6 +27,9 @@ use crate::ident::segment::Segments;
 use crate::ident::{Dataset, Signal};
 use crate::sim::steps::Response;
 use crate::tune::TuneResult;
+
+use super::overview::Overview;
+use super::time_axes::Axes;
 
 /// Where the recording goes.
 #[derive(Debug, Clone)]
@@ -105,7 +105,7 @@ fn keep_every(dt_s: f64) -> usize {
 
 /// Several series on one entity (one row per time, one scalar per series): far fewer rows than
 /// one entity per series, which keeps the recording small. NaN marks a gap.
-fn multi_series(
+pub(super) fn multi_series(
     rec: &RecordingStream,
     path: &str,
     t: &[f64],
@@ -139,7 +139,12 @@ fn multi_series(
     Ok(())
 }
 
-fn step_series(rec: &RecordingStream, path: &str, t: &[f64], v: &[f64]) -> anyhow::Result<()> {
+pub(super) fn step_series(
+    rec: &RecordingStream,
+    path: &str,
+    t: &[f64],
+    v: &[f64],
+) -> anyhow::Result<()> {
     if t.is_empty() {
         return Ok(());
     }
@@ -592,153 +597,15 @@ fn warnings_markdown(t: &TuneResult) -> String {
     warn
 }
 
-/// The viewer's layout: a tab for each part the report has (signals, models, recursive
-/// estimates, tables, steps, the studies of the laws, the track).
-fn blueprint(data: &ReportData) -> Blueprint {
-    let mut tabs: Vec<ContainerLike> = Vec::new();
-    if data.dataset.is_some() {
-        tabs.push(signals_tab());
-    }
-    if let Some(m) = data.models {
-        tabs.push(models_tab(m));
-    }
-    if let Some(ts) = data.recursive {
-        tabs.push(recursive_tab(ts));
-    }
-    tabs.push(tables_tab());
-    if data.tuned.is_some() || !data.extra_steps.is_empty() {
-        tabs.extend(steps_tabs(data));
-    }
-    if data.dataset.is_some() {
-        tabs.push(Spatial3DView::new("Track").with_origin("/world").into());
-    }
-    Blueprint::new(Tabs::new(tabs))
-}
-
-/// The log's signals: propellers, fins, velocity, attitude and rates, depth with the maneuvers.
-fn signals_tab() -> ContainerLike {
-    Vertical::new([
-        TimeSeriesView::new("Propellers: commands and feedback (RPM)")
-            .with_origin("/signals/propellers")
-            .into(),
-        TimeSeriesView::new("Fins: commands and feedback (deg)")
-            .with_origin("/signals/fins")
-            .into(),
-        TimeSeriesView::new("Velocity (m/s)")
-            .with_origin("/signals/velocity")
-            .into(),
-        TimeSeriesView::new("Attitude (deg) and rates (deg/s)")
-            .with_contents(["/signals/attitude/**", "/signals/rates/**"])
-            .into(),
-        TimeSeriesView::new("Depth (m) and maneuvers")
-            .with_contents(["/signals/depth/**", "/signals/maneuver"])
-            .into(),
-    ])
-    .with_name("Signals")
-    .into()
-}
-
-/// Each model with traces (measured, simulated, held out), and the held-out Fit as bars.
-fn models_tab(m: &Models) -> ContainerLike {
-    let mut views: Vec<ContainerLike> = m
-        .models
-        .iter()
-        .filter(|me| !me.traces.is_empty())
-        .map(|me| {
-            TimeSeriesView::new(format!(
-                "{} ({}): measured, simulated, held out",
-                me.model, me.output
-            ))
-            .with_origin(format!("/models/{}", me.model))
-            .into()
-        })
-        .collect();
-    views.push(
-        rerun::blueprint::BarChartView::new("Fit % held out")
-            .with_origin("/fit/heldout")
-            .into(),
-    );
-    Grid::new(views).with_name("Models").into()
-}
-
-/// One view per recursively estimated parameter.
-fn recursive_tab(ts: &[Trajectory]) -> ContainerLike {
-    let views: Vec<ContainerLike> = ts
-        .iter()
-        .flat_map(|tr| {
-            tr.params.iter().map(move |p| {
-                TimeSeriesView::new(format!(
-                    "{} {} ({}): {} ± σ, batch {}",
-                    tr.model,
-                    p.name,
-                    p.unit,
-                    tr.method.as_str(),
-                    tr.batch_estimator.as_str()
-                ))
-                .with_origin(format!("/recursive/{}/{}", tr.model, p.name))
-                .into()
-            })
-        })
-        .collect();
-    Grid::new(views).with_name("Recursive").into()
-}
-
-/// The Markdown tables under `/tables/`.
-fn tables_tab() -> ContainerLike {
-    let views: Vec<ContainerLike> = [
-        ("Models", "/tables/models"),
-        ("Fit", "/tables/fit"),
-        ("Structure", "/tables/structure"),
-        ("Gains", "/tables/gains"),
-        ("Warnings", "/tables/warnings"),
-        ("Recursive", "/tables/recursive"),
-    ]
-    .into_iter()
-    .map(|(name, path)| TextDocumentView::new(name).with_origin(path).into())
-    .collect();
-    Grid::new(views).with_name("Tables").into()
-}
-
-/// The closed-loop steps: one view per group (the tuned loops, then the extra steps' groups in
-/// their order); the studies of the control laws (groups under `laws/`) in a tab of their own.
-fn steps_tabs(data: &ReportData) -> Vec<ContainerLike> {
-    let mut groups: Vec<String> = data
-        .tuned
-        .map(|t| {
-            t.loops
-                .iter()
-                .filter(|l| l.reference.is_some())
-                .map(|l| l.name.to_string())
-                .collect()
-        })
-        .unwrap_or_default();
-    for e in &data.extra_steps {
-        if !groups.contains(&e.group) {
-            groups.push(e.group.clone());
-        }
-    }
-    let views = |laws: bool| -> Vec<ContainerLike> {
-        groups
-            .iter()
-            .filter(|g| g.starts_with("laws/") == laws)
-            .map(|g| {
-                TimeSeriesView::new(format!("{} step", g.trim_start_matches("laws/")))
-                    .with_origin(format!("/steps/{g}"))
-                    .into()
-            })
-            .collect()
-    };
-    let mut tabs = vec![Grid::new(views(false)).with_name("Steps").into()];
-    let laws = views(true);
-    if !laws.is_empty() {
-        tabs.push(Grid::new(laws).with_name("Laws").into());
-    }
-    tabs
-}
-
 /// Logs the report to an open recording.
 pub fn log_report(rec: &RecordingStream, data: &ReportData) -> anyhow::Result<()> {
-    blueprint(data).send(rec, BlueprintActivation::default())?;
+    let overview = Overview::of(data.models, data.tuned);
+    let mut axes = Axes::default();
+    let bp = super::layout::blueprint(data, &overview, &mut axes);
+    super::time_axes::send(rec, bp, &axes)?;
+    if data.models.is_some() || data.tuned.is_some() {
+        super::overview::log_overview(rec, &overview)?;
+    }
     if let Some(ds) = data.dataset {
         log_signals(rec, ds, data.segments)?;
     }

@@ -17,6 +17,7 @@ mod real_logs;
 mod record;
 mod recursive;
 mod report;
+mod report_overview;
 mod ros1_bags;
 mod ros2_bags;
 mod sqlite_bags;

@@ -11,7 +11,7 @@ use rerun::log::{Chunk, LogMsg};
 use crate::common::{run, shipped_log, tmp};
 
 /// Entity path → (archetype names, rows) over every chunk of the recording (not the blueprint).
-fn contents(msgs: Vec<LogMsg>) -> BTreeMap<String, (Vec<String>, usize)> {
+pub(crate) fn contents(msgs: Vec<LogMsg>) -> BTreeMap<String, (Vec<String>, usize)> {
     let mut out: BTreeMap<String, (Vec<String>, usize)> = BTreeMap::new();
     let mut recording_store = None;
     for m in msgs {
