@@ -240,9 +240,12 @@ struct Watched {
 /// for a long time).
 const MAX_GAP: usize = 3;
 
-/// Detection from the data alone: in 10 s windows, which input jumps like an excitation
-/// signal (random telegraph steps) while the others are held; consecutive windows of one kind
-/// merge into a maneuver, trimmed to its first and last excitation step.
+/// Detection from the data alone, by three rules (docs/guide/vehicle-logs.md, "Maneuvers
+/// without annotations"): zig-zags ([`zigzags`]), excitation signals (in 10 s windows, which
+/// input jumps like a random telegraph signal while the others are held; consecutive windows of
+/// one kind merge into a maneuver, trimmed to its first and last excitation step; a window
+/// maneuver overlapping a zig-zag gives way to it) and steps ([`steps`], where neither found
+/// a maneuver). The maneuvers in time order.
 pub fn detect(ds: &Dataset) -> Result<Vec<Segment>, IdentError> {
     let inputs: Vec<Watched> = thresholds()
         .iter()
@@ -260,9 +263,38 @@ pub fn detect(ds: &Dataset) -> Result<Vec<Segment>, IdentError> {
             why: "no actuator command is in the log: nothing tells which maneuver was flown".into(),
         });
     }
-    let w = ((WINDOW_S * ds.rate_hz) as usize).max(2);
-    let labels = label_windows(&inputs, ds.len / w, w);
+    let zz = zigzags(ds, &inputs);
+    let windows = excitation_windows(ds, &inputs);
+    let overlaps = |a: &Found, b: &Found| a.1 < b.2 && b.1 < a.2;
+    let mut found: Vec<Found> = zz.clone();
+    found.extend(
+        windows
+            .into_iter()
+            .filter(|w| !zz.iter().any(|z| overlaps(w, z))),
+    );
+    let taken = found.clone();
+    found.extend(
+        steps(ds, &inputs)
+            .into_iter()
+            .filter(|s| !taken.iter().any(|f| overlaps(s, f))),
+    );
+    found.sort_by(|a, b| a.1.total_cmp(&b.1));
     let mut out = Vec::new();
+    for (kind, t0, t1, name) in found {
+        push_split(ds, &mut out, kind, &name, t0, t1, "detected");
+    }
+    Ok(out)
+}
+
+/// A maneuver found by a rule: its kind, start and end (s) and name.
+type Found = (ManeuverKind, f64, f64, String);
+
+/// The excitation-signal rule: windows labelled by their most excited input, merged into runs
+/// and trimmed to their first and last step (maneuvers of at least `MIN_SEGMENT_S`).
+fn excitation_windows(ds: &Dataset, inputs: &[Watched]) -> Vec<Found> {
+    let w = ((WINDOW_S * ds.rate_hz) as usize).max(2);
+    let labels = label_windows(inputs, ds.len / w, w);
+    let mut out: Vec<Found> = Vec::new();
     let mut i = 0;
     while i < labels.len() {
         let Some(kind) = labels[i] else {
@@ -275,24 +307,16 @@ pub fn detect(ds: &Dataset) -> Result<Vec<Segment>, IdentError> {
         // one's first: steps within one window after the previous maneuver are transitions.
         let prev_end = out
             .last()
-            .map(|p: &Segment| ds.index(p.end_s) + 1 + w)
+            .map(|p: &Found| ds.index(p.2) + 1 + w)
             .unwrap_or(0);
         let input = inputs.iter().find(|v| v.kind == kind);
         let (a, b) = trimmed_to_steps(ds, input, &labels, prev_end, (s, e), w);
         let (t0, t1) = (ds.t(a), ds.t(b));
         if t1 - t0 >= MIN_SEGMENT_S {
-            push_split(
-                ds,
-                &mut out,
-                kind,
-                &format!("{} (detected)", kind.as_str()),
-                t0,
-                t1,
-                "detected",
-            );
+            out.push((kind, t0, t1, format!("{} (detected)", kind.as_str())));
         }
     }
-    Ok(out)
+    out
 }
 
 /// Label per window of `w` samples: the kind whose input is most excited relative to its
@@ -369,6 +393,163 @@ fn trimmed_to_steps(
         }
     }
     (a, b)
+}
+
+/// The samples where a command jumps: it changes by more than its jump threshold from the
+/// sample before.
+fn jumps(input: &Watched) -> Vec<usize> {
+    let x = &input.x;
+    (1..x.len())
+        .filter(|&k| (x[k] - x[k - 1]).abs() > input.thresholds.jump)
+        .collect()
+}
+
+/// A zig-zag's rudder holds each side at most this long (a longer hold ends it), s.
+const ZIGZAG_MAX_HOLD_S: f64 = 60.0;
+/// A zig-zag switches the rudder at least this many times between its two sides.
+const ZIGZAG_MIN_SWITCHES: usize = 3;
+/// Its sides are one angle: each within this fraction of their median |δr|.
+const ZIGZAG_AMPLITUDE_SPREAD: f64 = 0.25;
+/// Its switches come at one heading change: each |ψ − ψ0| at a switch within this factor of
+/// their median.
+const ZIGZAG_HEADING_FACTOR: f64 = 2.0;
+
+/// The zig-zag rule: the rudder command steps from its held value to one side, then switches
+/// between ±δ (the same |δ| within `ZIGZAG_AMPLITUDE_SPREAD`, alternating in sign, at least
+/// `ZIGZAG_MIN_SWITCHES` times, no side held longer than `ZIGZAG_MAX_HOLD_S`) and, where the
+/// heading is logged, each switch comes when the heading has moved from where it was at the
+/// first step by about the same angle (within a factor `ZIGZAG_HEADING_FACTOR` of the median),
+/// to alternating sides. A random telegraph signal's levels are not one angle, so it is not a
+/// zig-zag. The maneuver runs from the first step to the rudder's return (or its last switch).
+fn zigzags(ds: &Dataset, inputs: &[Watched]) -> Vec<Found> {
+    let Some(rudder) = inputs.iter().find(|i| i.kind == ManeuverKind::Yaw) else {
+        return Vec::new();
+    };
+    let max_hold = (ZIGZAG_MAX_HOLD_S * ds.rate_hz) as usize;
+    let mut out = Vec::new();
+    for run in runs_of_jumps(&jumps(rudder), max_hold) {
+        if let Some((a, b)) = zigzag_in(ds, &rudder.x, &run) {
+            out.push((
+                ManeuverKind::Yaw,
+                ds.t(a),
+                ds.t(b),
+                "zig-zag (detected)".to_string(),
+            ));
+        }
+    }
+    out
+}
+
+/// Jumps split where the command holds longer than `max_hold` samples.
+fn runs_of_jumps(jumps: &[usize], max_hold: usize) -> Vec<Vec<usize>> {
+    let mut runs: Vec<Vec<usize>> = Vec::new();
+    for &k in jumps {
+        match runs.last_mut() {
+            Some(r) if k - r[r.len() - 1] <= max_hold => r.push(k),
+            _ => runs.push(vec![k]),
+        }
+    }
+    runs
+}
+
+/// The zig-zag in a run of rudder jumps, if it is one: its first and last sample.
+fn zigzag_in(ds: &Dataset, x: &[f64], run: &[usize]) -> Option<(usize, usize)> {
+    let held = x[run[0] - 1];
+    // The sides: the levels between jumps, relative to the held value; the last jump is the
+    // return unless the rudder stays on a side.
+    let level = |k: usize| x[k] - held;
+    let returns = level(run[run.len() - 1]).abs() < 0.5 * level(run[0]).abs();
+    let sides: Vec<f64> = run[..run.len() - usize::from(returns)]
+        .iter()
+        .map(|&k| level(k))
+        .collect();
+    if sides.len() < ZIGZAG_MIN_SWITCHES + 1 {
+        return None;
+    }
+    let alternating = sides.windows(2).all(|p| p[0] * p[1] < 0.0);
+    let median = median(sides.iter().map(|v| v.abs()).collect())?;
+    let one_angle = sides
+        .iter()
+        .all(|v| (v.abs() - median).abs() <= ZIGZAG_AMPLITUDE_SPREAD * median);
+    if !(alternating && one_angle && at_one_heading_change(ds, &run[..sides.len()])) {
+        return None;
+    }
+    Some((run[0], run[run.len() - 1]))
+}
+
+/// Whether the heading, from where it was at the first jump, has moved by about one angle to
+/// alternating sides at each later jump (true where the heading is not logged).
+fn at_one_heading_change(ds: &Dataset, run: &[usize]) -> bool {
+    let Some(psi) = ds.get(Signal::Psi) else {
+        return true;
+    };
+    let dev: Vec<f64> = run[1..].iter().map(|&k| psi[k] - psi[run[0]]).collect();
+    if dev.iter().any(|d| !d.is_finite()) {
+        return true;
+    }
+    let Some(m) = median(dev.iter().map(|d| d.abs()).collect()) else {
+        return false;
+    };
+    m > 0.0
+        && dev.windows(2).all(|p| p[0] * p[1] < 0.0)
+        && dev
+            .iter()
+            .all(|d| d.abs() <= ZIGZAG_HEADING_FACTOR * m && d.abs() >= m / ZIGZAG_HEADING_FACTOR)
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    Some(v[v.len() / 2])
+}
+
+/// A step is held at least this long after it, s.
+const STEP_HOLD_S: f64 = 20.0;
+/// A step's maneuver starts this long before the step (or at the last jump before it, if
+/// later) and lasts at most `STEP_MAX_S` after it, s.
+const STEP_BEFORE_S: f64 = 10.0;
+const STEP_MAX_S: f64 = 120.0;
+
+/// The step rule: a command jumps by more than twice its jump threshold and then no command
+/// jumps for at least `STEP_HOLD_S`. The maneuver (the kind of the input that stepped) runs
+/// from `STEP_BEFORE_S` before the step, or the last jump of any command if later, to the next
+/// jump of any command, the end of the data, or `STEP_MAX_S` after the step.
+fn steps(ds: &Dataset, inputs: &[Watched]) -> Vec<Found> {
+    let mut all: Vec<usize> = inputs.iter().flat_map(jumps).collect();
+    all.sort_unstable();
+    all.dedup();
+    let hold = (STEP_HOLD_S * ds.rate_hz) as usize;
+    let before = (STEP_BEFORE_S * ds.rate_hz) as usize;
+    let most = (STEP_MAX_S * ds.rate_hz) as usize;
+    let mut out = Vec::new();
+    for input in inputs {
+        for k in jumps(input) {
+            if (input.x[k] - input.x[k - 1]).abs() <= 2.0 * input.thresholds.jump {
+                continue;
+            }
+            let next = all.iter().find(|&&j| j > k).copied().unwrap_or(ds.len);
+            let prev = all.iter().rev().find(|&&j| j < k).copied().unwrap_or(0);
+            if next - k < hold {
+                continue;
+            }
+            let a = k.saturating_sub(before).max(prev);
+            let b = next.min(k + most).min(ds.len) - 1;
+            // One step seen on two inputs (one propeller stepping moves both the mean and the
+            // difference) is one maneuver: the first input's.
+            if out.iter().any(|f: &Found| f.1 <= ds.t(k) && ds.t(k) <= f.2) {
+                continue;
+            }
+            out.push((
+                input.kind,
+                ds.t(a),
+                ds.t(b),
+                format!("{} step (detected)", input.kind.as_str()),
+            ));
+        }
+    }
+    out
 }
 
 /// Annotations when the log has them, detection otherwise.

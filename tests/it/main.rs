@@ -18,6 +18,7 @@ mod record;
 mod recursive;
 mod report;
 mod report_overview;
+mod csv_maneuvers;
 mod ros1_bags;
 mod ros2_bags;
 mod sqlite_bags;

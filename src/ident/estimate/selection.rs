@@ -25,6 +25,9 @@ pub(super) fn select_actuator(
     rate_limit: Option<f64>,
 ) -> ModelEstimate {
     let first_order = Arx::actuator(name, cmd, fb, false, 0, None);
+    if let Some(why) = one_signal(ds, cmd, fb) {
+        return failed(&first_order, segs, &[], why);
+    }
     let data = match ModelData::new(ds, segs, &[cmd, fb], opts) {
         Ok(d) => d,
         Err((weak, e)) => return failed(&first_order, segs, &weak, e),
@@ -63,6 +66,37 @@ pub(super) fn select_actuator(
     ));
     me.candidates = candidates;
     me
+}
+
+/// Why an actuator model cannot be estimated when its feedback is its command, sample for
+/// sample (the log has one column or topic for both, or the command stands in for a feedback
+/// the log does not hold): then nothing shows the actuator's dynamics. "Sample for sample":
+/// each feedback sample equals the command at that sample or one beside it, to 1e-9 of the
+/// command's largest value (the grid holds commands and interpolates feedback, so a jump may
+/// land one sample apart); a real actuator's feedback lies between the levels after a jump.
+fn one_signal(ds: &Dataset, cmd: Signal, fb: Signal) -> Option<String> {
+    let (c, f) = (ds.get(cmd)?, ds.get(fb)?);
+    let n = c.len().min(f.len());
+    let largest = c
+        .iter()
+        .filter(|v| v.is_finite())
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    let tol = 1e-9 * largest + 1e-12;
+    let near =
+        |k: usize| (k.saturating_sub(1)..=(k + 1).min(n - 1)).any(|j| (f[k] - c[j]).abs() <= tol);
+    let both: Vec<usize> = (0..n)
+        .filter(|&k| c[k].is_finite() && f[k].is_finite())
+        .collect();
+    if both.is_empty() || !both.into_iter().all(near) {
+        return None;
+    }
+    Some(format!(
+        "skipped: the feedback `{}` is the command `{}` itself (one column for both, or no \
+         feedback logged), so the actuator's dynamics cannot be seen; log the actuator's \
+         measured position or speed as its own column or topic to identify it",
+        fb.name(),
+        cmd.name()
+    ))
 }
 
 /// Every actuator candidate fitted for comparison: each family (order, rate limit) over growing

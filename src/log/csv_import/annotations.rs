@@ -1,5 +1,6 @@
 //! Maneuver annotations: a column whose cells name the maneuver a row belongs to (`kind` or
-//! `kind: name`, empty between maneuvers). A run of equal cells is one maneuver, written as a
+//! `kind: name`, or a name whose kind the map's `[maneuvers] kinds` gives; empty between
+//! maneuvers). A run of equal cells is one maneuver, written as a
 //! start and an end message on the maneuver topic, as `record` writes them.
 
 use crate::base::ManeuverKind;
@@ -28,8 +29,12 @@ struct Annotation {
     name: String,
 }
 
-/// An annotation cell: `kind` or `kind: name`; empty between maneuvers.
-fn parse_annotation(cell: &str) -> Result<Option<Annotation>, String> {
+/// An annotation cell: `kind` or `kind: name`, or a name whose kind the map gives (by the name
+/// or its beginning, `kinds` longest first); empty between maneuvers.
+fn parse_annotation(
+    cell: &str,
+    kinds: &[(String, ManeuverKind)],
+) -> Result<Option<Annotation>, String> {
     let cell = cell.trim();
     if cell.is_empty() || cell == "-" || cell.eq_ignore_ascii_case("none") {
         return Ok(None);
@@ -39,17 +44,28 @@ fn parse_annotation(cell: &str) -> Result<Option<Annotation>, String> {
         None => (cell, ""),
     };
     let kind = kind.to_ascii_lowercase();
-    let Some(kind) = KINDS.into_iter().find(|k| k.as_str() == kind) else {
-        let kinds: Vec<&str> = KINDS.iter().map(ManeuverKind::as_str).collect();
-        return Err(format!(
-            "`{cell}`: the kind is not one of {} (a cell is `kind` or `kind: name`)",
-            kinds.join(", ")
-        ));
-    };
-    Ok(Some(Annotation {
-        kind,
-        name: name.to_string(),
-    }))
+    if let Some(kind) = KINDS.into_iter().find(|k| k.as_str() == kind) {
+        return Ok(Some(Annotation {
+            kind,
+            name: name.to_string(),
+        }));
+    }
+    let lower = cell.to_lowercase();
+    if let Some((_, kind)) = kinds
+        .iter()
+        .find(|(prefix, _)| lower.starts_with(prefix.as_str()))
+    {
+        return Ok(Some(Annotation {
+            kind: *kind,
+            name: cell.to_string(),
+        }));
+    }
+    let names: Vec<&str> = KINDS.iter().map(ManeuverKind::as_str).collect();
+    Err(format!(
+        "`{cell}`: neither a kind ({}) nor a name the map gives a kind (a cell is `kind`, \
+         `kind: name`, or a name with its kind in [maneuvers] kinds, e.g. kinds = {{ zigzag = \"yaw\" }})",
+        names.join(", ")
+    ))
 }
 
 /// An open annotated maneuver.
@@ -74,15 +90,24 @@ fn maneuver_msg(t_ns: u64, event: u8, m: &Open, detail: &str) -> Vec<u8> {
     w.into_bytes()
 }
 
-/// The annotation column as the rows go by: the maneuver open, and the index the next one
-/// gets.
+/// The annotation column as the rows go by: the maneuver open, the index the next one gets,
+/// and the map's kinds of maneuver names.
 #[derive(Default)]
 pub(super) struct Annotations {
     open: Option<Open>,
     next_index: u32,
+    kinds: Vec<(String, ManeuverKind)>,
 }
 
 impl Annotations {
+    /// No maneuver open yet; the names' kinds from the map's `[maneuvers]`.
+    pub(super) fn new(m: Option<&super::map::ManeuverColumn>) -> Annotations {
+        Annotations {
+            kinds: m.map(|m| m.kinds_by_prefix()).unwrap_or_default(),
+            ..Annotations::default()
+        }
+    }
+
     /// The annotation cell of the row on `line`, at `t_ns`: a cell unlike the one before ends
     /// the open maneuver and starts the one it names, if it names one.
     pub(super) fn row(
@@ -95,7 +120,7 @@ impl Annotations {
     ) -> Result<(), LogError> {
         let parsed = match cell {
             Cell::Empty => Ok(None),
-            Cell::Text(s) => parse_annotation(s),
+            Cell::Text(s) => parse_annotation(s, &self.kinds),
             Cell::NotUtf8 => Err("not UTF-8".to_string()),
         };
         let now = match parsed {
@@ -169,5 +194,37 @@ impl Annotations {
             )?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_name_takes_the_kind_of_the_longest_matching_beginning_the_map_gives() {
+        let m = super::super::map::ManeuverColumn {
+            column: "m".into(),
+            kinds: [
+                ("zigzag".to_string(), ManeuverKind::Yaw),
+                ("Step".to_string(), ManeuverKind::Speed),
+                ("step_fin".to_string(), ManeuverKind::Pitch),
+            ]
+            .into(),
+        };
+        let kinds = m.kinds_by_prefix();
+        let parse = |c: &str| parse_annotation(c, &kinds).map(|a| a.map(|a| (a.kind, a.name)));
+        use ManeuverKind::*;
+        assert_eq!(
+            parse("zigzag 20/20"),
+            Ok(Some((Yaw, "zigzag 20/20".into())))
+        );
+        assert_eq!(parse("STEP 1"), Ok(Some((Speed, "STEP 1".into()))));
+        assert_eq!(parse("step_fin_5"), Ok(Some((Pitch, "step_fin_5".into()))));
+        // A kind's own name still comes first, and an empty cell is no maneuver.
+        assert_eq!(parse("yaw: turn"), Ok(Some((Yaw, "turn".into()))));
+        assert_eq!(parse(" "), Ok(None));
+        let err = parse("circle").unwrap_err();
+        assert!(err.contains("[maneuvers] kinds"), "{err}");
     }
 }

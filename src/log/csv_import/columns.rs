@@ -245,6 +245,27 @@ impl Layout {
                 ));
             }
         }
+        for (cmd, fb) in [
+            ("n1_cmd", "n1"),
+            ("n2_cmd", "n2"),
+            ("rudder_cmd", "rudder"),
+            ("elevator_cmd", "elevator"),
+        ] {
+            let header = |s: &str| {
+                self.columns
+                    .iter()
+                    .find(|c| c.target == slot(s))
+                    .map(|c| &c.header)
+            };
+            if let (Some(c), Some(f)) = (header(cmd), header(fb)) {
+                if c == f {
+                    sum.warnings.push(format!(
+                        "signals {cmd} and {fb} are one column (`{c}`): no separate feedback, so \
+                         the actuator model of {fb} will be skipped"
+                    ));
+                }
+            }
+        }
         sum.missing = SIGNAL_NAMES
             .iter()
             .enumerate()

@@ -7,6 +7,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use crate::base::ManeuverKind;
 use crate::log::topicmap::{Frame, SIGNAL_NAMES};
 use crate::log::LogError;
 
@@ -56,11 +57,31 @@ pub struct CsvSignal {
     pub scale: Option<f64>,
 }
 
-/// The optional `[maneuvers]` table: a column of maneuver annotations.
+/// The optional `[maneuvers]` table: a column of maneuver annotations, and the kind of each
+/// maneuver name the vehicle writes there.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ManeuverColumn {
     pub column: String,
+    /// The kind of a maneuver by its name or the name's beginning (`{ zigzag = "yaw", step =
+    /// "speed" }`: a cell `zigzag 20/20` is a yaw maneuver of that name, `step_rpm_1200` a speed
+    /// one); the longest matching key wins, case aside. A cell that names a kind itself (`yaw`,
+    /// `yaw: turn`) needs none.
+    #[serde(default)]
+    pub kinds: BTreeMap<String, ManeuverKind>,
+}
+
+impl ManeuverColumn {
+    /// The kinds by name, lower case, longest name first (the order a cell is matched in).
+    pub(super) fn kinds_by_prefix(&self) -> Vec<(String, ManeuverKind)> {
+        let mut v: Vec<(String, ManeuverKind)> = self
+            .kinds
+            .iter()
+            .map(|(k, v)| (k.trim().to_lowercase(), *v))
+            .collect();
+        v.sort_by(|a, b| b.0.len().cmp(&a.0.len()).then(a.0.cmp(&b.0)));
+        v
+    }
 }
 
 /// A CSV map (TOML).
@@ -161,6 +182,13 @@ impl CsvMap {
             return Err(LogError::Other(format!(
                 "{origin}: [time] start_ns is only for reference = \"relative\""
             )));
+        }
+        if let Some(m) = &self.maneuvers {
+            if m.kinds.keys().any(|k| k.trim().is_empty()) {
+                return Err(LogError::Other(format!(
+                    "{origin}: [maneuvers] kinds: a maneuver name is empty"
+                )));
+            }
         }
         one_ascii(origin, "delimiter", &self.delimiter, b',')?;
         one_ascii(origin, "comment", &self.comment, b'#')?;

@@ -54,7 +54,7 @@ pub(super) fn convert<R: std::io::Read>(
     let writes_odom = layout.writes_odom();
     let mut record = csv::ByteRecord::new();
     let mut clock = Clock::default();
-    let mut annotations = Annotations::default();
+    let mut annotations = Annotations::new(m.maneuvers.as_ref());
     let mut last_line = 0u64;
     while let Some(line) = next_record(reader, &mut record, &mut last_line, sum)? {
         let Some(t_ns) = row_time(cell(&record, layout.time), line, m, sum) else {
