@@ -6,9 +6,12 @@
 set -euo pipefail
 out="$(mktemp -d)"
 cargo run --release -- fit logs/run.mcap -o "$out/fit" > /dev/null
-rerun --serve-web "$out/fit/report.rrd" --web-viewer-port 9090 > "$out/rerun.log" 2>&1 &
+# The viewer in a process group of its own: `rerun` may be a wrapper (pip's entry point) that
+# starts the viewer as its child, and both must end with this script (a viewer left running
+# would keep the port, and the next run would show its old report).
+setsid rerun --serve-web "$out/fit/report.rrd" --web-viewer-port 9090 > "$out/rerun.log" 2>&1 &
 viewer=$!
-trap 'kill $viewer 2>/dev/null || true; rm -rf "$out"' EXIT
+trap 'kill -- -$viewer 2>/dev/null || true; rm -rf "$out"' EXIT
 for _ in $(seq 50); do curl -sf -o /dev/null http://127.0.0.1:9090/ && break; sleep 0.2; done
 
 # The viewer is sometimes not ready within the budget (a "Loading" page, or plots still empty:

@@ -261,8 +261,23 @@ fn rgb(label: &str) -> rerun::Color {
     rerun::Color::from_rgb(r, g, b)
 }
 
+/// A step's response on the log's timeline (`time`, from 0 at the step): the viewer opens on
+/// that timeline, and a plot shows only the data of the timeline it is on; the Steps tab has
+/// the same responses on their own timeline (`step_time`).
+fn on_log_time(rec: &RecordingStream, path: &str, t: &[f64], y: &[f64]) -> anyhow::Result<()> {
+    if t.is_empty() {
+        return Ok(());
+    }
+    rec.send_columns(
+        path,
+        [rerun::TimeColumn::new_duration_secs("time", t.to_vec())],
+        rerun::Scalars::new(y.to_vec()).columns_of_unit_batches()?,
+    )?;
+    Ok(())
+}
+
 /// The overview under `/overview/`: `models/<model>/heldout_<j>` (measured, simulated held
-/// out, on its j-th held-out piece of data; timeline `time`), `steps/<loop>/{reference,model,truth}` (timeline `step_time`),
+/// out, on its j-th held-out piece of data; timeline `time`), `steps/<loop>/{reference,model,truth}` (timeline `time`, from 0 at the step),
 /// `gains` and `refusals` (markdown).
 pub fn log_overview(rec: &RecordingStream, o: &Overview) -> anyhow::Result<()> {
     for p in &o.models {
@@ -287,7 +302,7 @@ pub fn log_overview(rec: &RecordingStream, o: &Overview) -> anyhow::Result<()> {
     for l in &o.loops {
         for (label, t, y) in &l.curves {
             let path = format!("/overview/steps/{}/{label}", l.lp);
-            super::recording::step_series(rec, &path, t, y)?;
+            on_log_time(rec, &path, t, y)?;
             rec.log_static(
                 path.as_str(),
                 &rerun::SeriesLines::new()
@@ -370,7 +385,7 @@ pub(super) fn overview_tab(o: &Overview, axes: &mut Axes) -> ContainerLike {
                 l.labels()
             ))
             .with_origin(format!("/overview/steps/{}", l.lp));
-            axes.view(v, "step_time", l.span_s())
+            axes.view(v, "time", l.span_s())
         })
         .collect();
     let mut rows: Vec<ContainerLike> = Vec::new();
@@ -391,5 +406,12 @@ pub(super) fn overview_tab(o: &Overview, axes: &mut Axes) -> ContainerLike {
         ])
         .into(),
     );
-    Vertical::new(rows).with_name("Overview").into()
+    let shares: &[f32] = match rows.len() {
+        3 => &[0.45, 0.3, 0.25],
+        _ => &[0.6, 0.4],
+    };
+    Vertical::new(rows)
+        .with_row_shares(shares.to_vec())
+        .with_name("Overview")
+        .into()
 }

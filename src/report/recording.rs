@@ -139,12 +139,7 @@ pub(super) fn multi_series(
     Ok(())
 }
 
-pub(super) fn step_series(
-    rec: &RecordingStream,
-    path: &str,
-    t: &[f64],
-    v: &[f64],
-) -> anyhow::Result<()> {
+fn step_series(rec: &RecordingStream, path: &str, t: &[f64], v: &[f64]) -> anyhow::Result<()> {
     if t.is_empty() {
         return Ok(());
     }
