@@ -215,22 +215,26 @@ fn zigzags_and_steps_are_detected_where_the_log_has_no_annotations() {
 }
 
 #[test]
-fn a_random_telegraph_rudder_is_not_a_zigzag() {
-    // The rudder jumps between levels of random size (as an RTS excitation does): the window
-    // rule finds a yaw maneuver, the zig-zag rule does not.
+fn a_rudder_stepping_between_levels_of_random_size_is_not_a_zigzag() {
+    // The rudder switches sides as a zig-zag's does, and the heading has moved ±20° at each
+    // switch, but its levels are of random size (as an RTS excitation's are): the window rule
+    // finds a yaw maneuver, the zig-zag rule does not.
     let dir = tmp("csv-rts");
     let mut csv =
         String::from("t,n_cmd,n,rudder_cmd_deg,rudder_deg,u,r_deg_s,psi_deg,depth,maneuver\n");
-    let levels = [12.0, -5.0, 15.0, -14.0, 3.0, -11.0, 8.0, -15.0, 6.0, -9.0];
+    let levels = [12.0, -5.0, 15.0, -14.0, 3.0, -11.0];
+    // Inside the detector's 10 s windows; the first side 10 s, the others 20 s, at ±2°/s.
+    let switches = [55.0, 65.0, 85.0, 105.0, 125.0, 145.0, 155.0];
+    let mut psi = 0.0f64;
     for k in 0..(200.0 * RATE_HZ) as usize {
         let t = k as f64 / RATE_HZ;
-        // Levels change at 55, 65, … s: inside the detector's 10 s windows.
-        let rud = if (55.0..155.0).contains(&t) {
-            levels[((t - 55.0) / 10.0) as usize]
-        } else {
-            0.0
+        let side = switches.iter().rposition(|s| t >= *s);
+        let rud: f64 = match side {
+            Some(i) if i < levels.len() => levels[i],
+            _ => 0.0,
         };
-        let _ = writeln!(csv, "{t:.2},800,800,{rud},{rud},1.2,0,{:.3},10,", 0.1 * t);
+        let _ = writeln!(csv, "{t:.2},800,800,{rud},{rud},1.2,0,{psi:.4},10,");
+        psi += 2.0 * rud.signum() / RATE_HZ;
     }
     let (_, segs) = import_and_segment(&dir, "rts", &csv, &map("", "rudder_deg"));
     let names: Vec<&str> = segs.iter().map(|s| s["name"].as_str().unwrap()).collect();
