@@ -5,8 +5,8 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 use super::laws::{
-    Allocated, Allocation, HeadingAllocation, Law, Linearising, PitchLinearising, Schedule,
-    SpeedLinearising,
+    differential_thrust, Allocated, Allocation, HeadingAllocation, HeadingLinearising, Law,
+    Linearising, PitchLinearising, Schedule, SpeedLinearising, YawState,
 };
 use super::pid::{Pid, PidGains, Prefilter};
 use super::ControlError;
@@ -180,16 +180,13 @@ impl GainSet {
         };
         needs(Loop::Speed, self.speed.law, fl.speed.is_some())?;
         needs(Loop::Pitch, self.pitch.law, fl.pitch.is_some())?;
-        for (name, law) in [
-            (Loop::Depth, self.depth.law),
-            (Loop::Heading, self.heading.law),
-        ] {
-            if !law.is_pid() {
-                return Err(bad(
-                    &format!("{name}.law"),
-                    "feedback linearisation is available for the speed and pitch loops only".into(),
-                ));
-            }
+        needs(Loop::Heading, self.heading.law, fl.heading.is_some())?;
+        if !self.depth.law.is_pid() {
+            return Err(bad(
+                "depth.law",
+                "feedback linearisation is available for the speed, pitch and heading loops only"
+                    .into(),
+            ));
         }
         if let Some(s) = &fl.speed {
             s.validate()
@@ -198,6 +195,10 @@ impl GainSet {
         if let Some(p) = &fl.pitch {
             p.validate()
                 .map_err(|w| bad("feedback_linearisation.pitch", w))?;
+        }
+        if let Some(h) = &fl.heading {
+            h.validate()
+                .map_err(|w| bad("feedback_linearisation.heading", w))?;
         }
         if let Some(s) = &self.schedule {
             s.validate().map_err(|w| bad("schedule", w))?;
@@ -269,6 +270,10 @@ impl GainSet {
                     .feedback_linearisation
                     .pitch
                     .filter(|_| has(Loop::Pitch)),
+                heading: self
+                    .feedback_linearisation
+                    .heading
+                    .filter(|_| has(Loop::Heading)),
             })
             .filter(|l| !l.is_empty()),
         };
@@ -300,12 +305,17 @@ struct PartialGainSet {
     feedback_linearisation: Option<Linearising>,
 }
 
-/// What the controller measures (NED/FRD, rad).
+/// What the controller measures (NED/FRD; m, m/s, rad, rad/s): the navigation's body
+/// velocities, depth, attitude and body rates.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Feedback {
     pub u: f64,
+    /// Sway velocity, m/s (the linearised heading law's Munk term θ_uv·u·v).
+    pub v: f64,
     pub z: f64,
     pub theta: f64,
+    /// Roll rate, rad/s (the linearised heading law's θ_pq·p·q).
+    pub p: f64,
     pub q: f64,
     pub psi: f64,
     pub r: f64,
@@ -488,7 +498,9 @@ fn scaled(g: &PidGains, f: f64) -> PidGains {
 
 /// Heading PID with the error wrapped to (−π, π] and the yaw rate r as the derivative; its
 /// output goes to the rudders (scheduled over speed when the gain set says so) or through the
-/// heading allocation to the rudders and the propeller difference.
+/// heading allocation to the rudders and the propeller difference. With the linearised law the
+/// PID's output is the yaw acceleration v, turned into a rudder angle by the inverted yaw model
+/// (the rudders alone; the law divides by u² itself, so no schedule).
 #[derive(Debug, Clone)]
 pub struct HeadingLoop {
     pid: Pid,
@@ -496,17 +508,62 @@ pub struct HeadingLoop {
     base: PidGains,
     schedule: Option<Schedule>,
     allocation: Option<HeadingAllocation>,
+    linearising: Option<HeadingLinearising>,
 }
 
 impl HeadingLoop {
     pub fn new(g: &GainSet) -> HeadingLoop {
+        let linearising = g
+            .feedback_linearisation
+            .heading
+            .filter(|_| g.heading.law == Law::FeedbackLinearised);
+        let base = match linearising {
+            Some(l) => PidGains {
+                kp: l.kp,
+                ki: l.ki,
+                kd: l.kd,
+                setpoint_weight: l.setpoint_weight,
+                ..g.heading
+            },
+            None => g.heading,
+        };
         HeadingLoop {
-            pid: Pid::new(g.heading),
+            pid: Pid::new(base),
             pre: Prefilter::default(),
-            base: g.heading,
+            base,
             schedule: g.schedule,
             allocation: g.heading_allocation,
+            linearising,
         }
+    }
+
+    /// v = K_p·(b·ψ_ref − ψ) + K_i·∫e − K_d·r on ψ̈ = v, then δr = (v − cancelled)/(θ3·u²); the
+    /// PID's limits are the accelerations the rudder limits allow here, so its integrator stops
+    /// where the rudder does. `d` is the differential thrust |n1|n1 − |n2|n2, RPM².
+    fn linearised(
+        &mut self,
+        l: &HeadingLinearising,
+        psi_ref: f64,
+        fb: &Feedback,
+        d: f64,
+        dt: f64,
+    ) -> f64 {
+        let (lo, hi) = (self.base.output_min, self.base.output_max);
+        let x = YawState {
+            r: fb.r,
+            p: fb.p,
+            q: fb.q,
+            u: fb.u,
+            v: fb.v,
+            d,
+        };
+        let c = l.cancelled(&x);
+        let b = l.authority(fb.u);
+        let (a1, a2) = (c + b * lo, c + b * hi);
+        self.pid.gains.output_min = a1.min(a2);
+        self.pid.gains.output_max = a1.max(a2);
+        let v = self.demand(psi_ref, fb, dt);
+        l.rudder(v, &x).clamp(lo, hi)
     }
 
     /// The PID's output: a rudder angle (at the design speed, when allocated), rad.
@@ -525,15 +582,22 @@ impl HeadingLoop {
         self.demand(psi_ref, fb, dt)
     }
 
-    /// Rudder angle and Δn with the propellers at `n` RPM within [min_rpm, max_rpm].
+    /// Rudder angle and Δn with the propellers at `n` RPM within [min_rpm, max_rpm]; `d` is
+    /// the differential thrust the propellers were last commanded, RPM² (for the linearised law).
     pub fn allocated(
         &mut self,
         psi_ref: f64,
         fb: &Feedback,
-        n: f64,
+        (n, d): (f64, f64),
         rpm_limits: (f64, f64),
         dt: f64,
     ) -> Allocated {
+        if let Some(l) = self.linearising {
+            return Allocated {
+                rudder_rad: self.linearised(&l, psi_ref, fb, d, dt),
+                ..Allocated::default()
+            };
+        }
         match self.allocation {
             Some(a) if a.mode != Allocation::Rudder => {
                 let dv = self.demand(psi_ref, fb, dt);
@@ -583,6 +647,8 @@ pub struct Autopilot {
     schedule: Option<Schedule>,
     /// The speed of the last update, m/s (the schedule's factor at a retune).
     last_u: f64,
+    /// The differential thrust of the last command, RPM² (the linearised heading law's θ4 term).
+    last_d: f64,
 }
 
 impl Autopilot {
@@ -594,6 +660,7 @@ impl Autopilot {
             rpm_limits: (g.speed.output_min, g.speed.output_max),
             schedule: g.schedule,
             last_u: f64::NAN,
+            last_d: 0.0,
         }
     }
 
@@ -621,8 +688,10 @@ impl Autopilot {
             d.inner.retune(scaled(&g.pitch, f));
         }
         let h = &mut self.heading;
-        h.base = g.heading;
-        h.pid.retune(scaled(&g.heading, f));
+        if h.linearising.is_none() {
+            h.base = g.heading;
+            h.pid.retune(scaled(&g.heading, f));
+        }
     }
 
     /// The command for the references; `held_rpm` replaces the speed loop's (open-loop
@@ -642,12 +711,16 @@ impl Autopilot {
             None => self.depth.pitch_reference(r.z, fb, dt) + r.theta_offset,
         };
         let elevator_rad = self.depth.elevator(theta_ref, fb, dt);
-        let a = self.heading.allocated(r.psi, fb, n, self.rpm_limits, dt);
+        let a = self
+            .heading
+            .allocated(r.psi, fb, (n, self.last_d), self.rpm_limits, dt);
         let (lo, hi) = self.rpm_limits;
+        let (n1_rpm, n2_rpm) = ((n + a.dn_rpm).clamp(lo, hi), (n - a.dn_rpm).clamp(lo, hi));
+        self.last_d = differential_thrust(0.5 * (n1_rpm + n2_rpm), 0.5 * (n1_rpm - n2_rpm));
         AutopilotOutput {
             command: Command {
-                n1_rpm: (n + a.dn_rpm).clamp(lo, hi),
-                n2_rpm: (n - a.dn_rpm).clamp(lo, hi),
+                n1_rpm,
+                n2_rpm,
                 rudder_rad: a.rudder_rad,
                 elevator_rad,
             },
@@ -733,6 +806,117 @@ mod tests {
             }
             assert!(worst < 0.01 * step, "u {u}: largest deviation {worst} rad");
         }
+    }
+
+    /// The feedback-linearised heading law on a vehicle that is exactly its yaw model
+    /// (ṙ = θ1r + θ2|r|r + θ3u²δr + θ4D + θ_uv·u·v + θ_pq·p·q, ψ̇ = r, ideal rudder), with a sway
+    /// velocity, roll and pitch rates and a differential thrust that the law must cancel: the
+    /// closed loop is ψ̈ = v exactly, so the step is the design's ω²/(s² + 2ζωs + ω²) at every
+    /// speed: for ζ = 1, 1 − (1 + ωt)e^(−ωt). Tolerance 1 % of the step: Euler at 1 ms.
+    #[test]
+    fn the_linearised_heading_law_gives_the_design_response_at_every_speed() {
+        let (w, z, a) = (0.3_f64, 1.0_f64, 1.0_f64);
+        let l = HeadingLinearising {
+            th1: -0.05,
+            th2: -8.0,
+            th3: -0.11,
+            th4: 2e-7,
+            th_uv: 0.04,
+            th_pq: -0.3,
+            min_speed_m_s: 0.3,
+            kp: (1.0 + 2.0 * z * a) * w * w,
+            ki: a * w.powi(3),
+            kd: (a + 2.0 * z) * w,
+            setpoint_weight: 1.0 / (1.0 + 2.0 * z * a),
+        };
+        let mut g = GainSet::nominal();
+        g.heading.law = Law::FeedbackLinearised;
+        g.heading.output_min = -10.0;
+        g.heading.output_max = 10.0;
+        g.feedback_linearisation.heading = Some(l);
+        let (dt, step, d) = (0.001, 0.5, 4.0e4);
+        for u in [0.8, 1.5, 2.0] {
+            let mut h = HeadingLoop::new(&g);
+            let (mut psi, mut r) = (0.0_f64, 0.0_f64);
+            let hold = Feedback {
+                u,
+                ..Feedback::default()
+            };
+            h.allocated(0.0, &hold, (0.0, d), (-1e9, 1e9), dt);
+            let mut worst: f64 = 0.0;
+            for k in 0..(60.0 / dt) as usize {
+                let t = k as f64 * dt;
+                let (v, p, q) = (0.1 * (0.3 * t).sin(), 0.05 * t.cos(), 0.02);
+                let fb = Feedback {
+                    u,
+                    v,
+                    p,
+                    q,
+                    psi,
+                    r,
+                    ..Feedback::default()
+                };
+                let dr = h.allocated(step, &fb, (0.0, d), (-1e9, 1e9), dt).rudder_rad;
+                let rd = l.th1 * r
+                    + l.th2 * r.abs() * r
+                    + l.th3 * u * u * dr
+                    + l.th4 * d
+                    + l.th_uv * u * v
+                    + l.th_pq * p * q;
+                r += rd * dt;
+                psi += r * dt;
+                let want = step * (1.0 - (1.0 + w * (t + dt)) * (-w * (t + dt)).exp());
+                worst = worst.max((psi - want).abs());
+            }
+            assert!(worst < 0.01 * step, "u {u}: largest deviation {worst} rad");
+        }
+    }
+
+    /// The rudder limit is the acceleration limit: a step too large for the rudder holds it at
+    /// its limit and the integrator does not wind up (the step ends without overshoot beyond
+    /// the design's).
+    #[test]
+    fn the_linearised_heading_law_keeps_the_rudder_within_its_limit() {
+        let l = HeadingLinearising {
+            th1: -0.2,
+            th2: -2.0,
+            th3: -0.1,
+            th4: 0.0,
+            th_uv: 0.0,
+            th_pq: 0.0,
+            min_speed_m_s: 0.3,
+            kp: 3.0 * 0.25,
+            ki: 0.125,
+            kd: 1.5,
+            setpoint_weight: 1.0 / 3.0,
+        };
+        let mut g = GainSet::nominal();
+        g.heading.law = Law::FeedbackLinearised;
+        g.heading.output_min = -0.35;
+        g.heading.output_max = 0.35;
+        g.feedback_linearisation.heading = Some(l);
+        let mut h = HeadingLoop::new(&g);
+        let (dt, u) = (0.01, 1.5);
+        let (mut psi, mut r, mut peak) = (0.0_f64, 0.0_f64, 0.0_f64);
+        let mut largest: f64 = 0.0;
+        for _ in 0..(120.0 / dt) as usize {
+            let fb = Feedback {
+                u,
+                psi,
+                r,
+                ..Feedback::default()
+            };
+            let dr = h
+                .allocated(1.5, &fb, (0.0, 0.0), (-1e9, 1e9), dt)
+                .rudder_rad;
+            largest = largest.max(dr.abs());
+            r += dt * (l.th1 * r + l.th2 * r.abs() * r + l.th3 * u * u * dr);
+            psi += r * dt;
+            peak = peak.max(psi);
+        }
+        assert!(largest <= 0.35 + 1e-12, "rudder {largest}");
+        assert!((psi - 1.5).abs() < 0.01, "ends at {psi}");
+        assert!(peak < 1.5 * 1.05, "peak {peak}: wound up");
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! The control laws beyond one PID per loop (docs/method.md §5.5–5.7): gain scheduling of the fin
 //! loops over the measured speed, heading allocation between the rudders and the propeller
-//! difference Δn (differential drive), and feedback linearisation of the pitch and speed loops.
+//! difference Δn (differential drive), and feedback linearisation of the speed, pitch and heading
+//! loops.
 //! Each is plain data in the gain set (what the design wrote, with the model parameters it
 //! uses) and a pure function the autopilot calls every control step.
 
@@ -336,6 +337,92 @@ impl PitchLinearising {
     }
 }
 
+/// Feedback linearisation of the heading loop (docs/method.md §5.5): with the yaw model
+/// ṙ = θ1·r + θ2·|r|r + θ3·u²·δr + θ4·D + θ_uv·u·v + θ_pq·p·q (D = |n1|n1 − |n2|n2; the terms
+/// the data did not choose are 0), the command
+/// δr = (v − θ1·r − θ2·|r|r − θ4·D − θ_uv·u·v − θ_pq·p·q)/(θ3·u²) makes ψ̈ = ṙ = v, and the PID
+/// v = K_p·(b·ψ_ref − ψ) + K_i·∫(ψ_ref − ψ) − K_d·r places the poles at (s + αω)(s² + 2ζωs + ω²).
+/// The rudder limit bounds v to the accelerations it can deliver at the measured state.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HeadingLinearising {
+    /// θ1, 1/s; θ2, 1/rad; θ3 (rudder authority), 1/m².
+    pub th1: f64,
+    #[serde(default)]
+    pub th2: f64,
+    pub th3: f64,
+    /// θ4 (differential thrust), (rad/s²)/RPM².
+    #[serde(default)]
+    pub th4: f64,
+    /// θ_uv (Munk moment and hull lift), 1/m².
+    #[serde(default)]
+    pub th_uv: f64,
+    /// θ_pq, 1.
+    #[serde(default)]
+    pub th_pq: f64,
+    /// The division by u² is guarded below this speed, m/s.
+    pub min_speed_m_s: f64,
+    /// K_p = (1 + 2ζα)ω² (1/s²), K_i = αω³ (1/s³), K_d = (α + 2ζ)ω (1/s).
+    pub kp: f64,
+    pub ki: f64,
+    pub kd: f64,
+    /// Setpoint weight b = 1/(1 + 2ζα): the step follows ω²/(s² + 2ζωs + ω²).
+    #[serde(default = "one")]
+    pub setpoint_weight: f64,
+}
+
+/// What the heading law reads besides ψ: the body rates and velocities, the differential thrust.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct YawState {
+    /// Yaw, roll and pitch rate, rad/s.
+    pub r: f64,
+    pub p: f64,
+    pub q: f64,
+    /// Surge and sway velocity, m/s.
+    pub u: f64,
+    pub v: f64,
+    /// |n1|n1 − |n2|n2, RPM².
+    pub d: f64,
+}
+
+impl HeadingLinearising {
+    /// The yaw acceleration the law cancels, rad/s².
+    pub fn cancelled(&self, x: &YawState) -> f64 {
+        self.th1 * x.r
+            + self.th2 * x.r.abs() * x.r
+            + self.th4 * x.d
+            + self.th_uv * x.u * x.v
+            + self.th_pq * x.p * x.q
+    }
+    /// The rudder's authority at speed `u`, (rad/s²)/rad.
+    pub fn authority(&self, u: f64) -> f64 {
+        self.th3 * u.abs().max(self.min_speed_m_s).powi(2)
+    }
+    /// The rudder angle for the yaw acceleration `v`, rad (unlimited).
+    pub fn rudder(&self, v: f64, x: &YawState) -> f64 {
+        (v - self.cancelled(x)) / self.authority(x.u)
+    }
+    pub fn validate(&self) -> Result<(), String> {
+        let all = [
+            self.th1,
+            self.th2,
+            self.th3,
+            self.th4,
+            self.th_uv,
+            self.th_pq,
+            self.min_speed_m_s,
+            self.kp,
+            self.ki,
+            self.kd,
+            self.setpoint_weight,
+        ];
+        if !all.iter().all(|v| v.is_finite()) || self.th3 == 0.0 || self.min_speed_m_s <= 0.0 {
+            return Err("needs finite parameters, th3 ≠ 0 and min_speed_m_s > 0".into());
+        }
+        Ok(())
+    }
+}
+
 /// The feedback-linearising laws a gain set carries.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -344,11 +431,13 @@ pub struct Linearising {
     pub speed: Option<SpeedLinearising>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pitch: Option<PitchLinearising>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heading: Option<HeadingLinearising>,
 }
 
 impl Linearising {
     pub fn is_empty(&self) -> bool {
-        self.speed.is_none() && self.pitch.is_none()
+        self.speed.is_none() && self.pitch.is_none() && self.heading.is_none()
     }
 }
 

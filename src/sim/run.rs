@@ -507,8 +507,10 @@ impl<'c> Flight<'c> {
 fn feedback(nav: &NavMeasurement) -> Feedback {
     Feedback {
         u: nav.velocity_body_m_s[0],
+        v: nav.velocity_body_m_s[1],
         z: nav.depth_m,
         theta: nav.attitude_rad[1],
+        p: nav.rate_body_rad_s[0],
         q: nav.rate_body_rad_s[1],
         psi: nav.attitude_rad[2],
         r: nav.rate_body_rad_s[2],

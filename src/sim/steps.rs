@@ -284,8 +284,10 @@ impl Plant for TruthPlant {
         let x = &self.x;
         Feedback {
             u: x[ix::U],
+            v: x[ix::V],
             z: x[ix::Z],
             theta: x[ix::THETA],
+            p: x[ix::P],
             q: x[ix::Q],
             psi: x[ix::PSI],
             r: x[ix::R],

@@ -83,6 +83,9 @@ pub enum Method {
     /// Internal-model control / λ-tuning with λ = 1/ω: the controller's zeros on the plant's
     /// poles, the closed loop 1/(λs + 1) (Rivera, Morari & Skogestad 1986; Skogestad 2003).
     Imc,
+    /// The nonlinear model inverted by the loop's law (docs/method.md §5.5), the poles placed
+    /// on the double integrator that is left (ψ̈ = v for heading).
+    FeedbackLinearisation,
 }
 
 impl Method {
@@ -90,6 +93,7 @@ impl Method {
         match self {
             Method::PolePlacement => "pole placement",
             Method::Imc => "IMC",
+            Method::FeedbackLinearisation => "feedback linearisation",
         }
     }
 }

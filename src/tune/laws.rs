@@ -52,6 +52,12 @@ pub fn design_linearising(
     let fl = &mut gains.feedback_linearisation;
     fl.speed = accepted(Loop::Speed).and_then(|l| speed_law(plants, l, notes));
     fl.pitch = accepted(Loop::Pitch).and_then(|l| pitch_law(plants, spec, l, notes));
+    if let (Some(h), Some(_)) = (fl.heading.as_ref(), accepted(Loop::Heading)) {
+        notes.push(format!(
+            "heading feedback linearisation: δr = (v − θ1r − θ2|r|r − θ4D − θ_uv·uv − θ_pq·pq)/(θ3u²), θ3 = {:.4}, u ≥ {:.2} m/s; v gains {:.3}, {:.4}, {:.3}; runs (the linear heading model is unusable), rudders only",
+            h.th3, h.min_speed_m_s, h.kp, h.ki, h.kd
+        ));
+    }
     let (has_speed, has_pitch) = (fl.speed.is_some(), fl.pitch.is_some());
     gains.speed.law = chosen(spec.laws.speed, has_speed, Loop::Speed, notes);
     gains.pitch.law = chosen(spec.laws.pitch, has_pitch, Loop::Pitch, notes);

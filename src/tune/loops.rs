@@ -11,7 +11,7 @@ use crate::base::Loop;
 use crate::control::{GainSet, PidGains};
 use crate::sim::steps::StepTest;
 
-fn to_gains(p: &ParallelPid, min: f64, max: f64, b: f64) -> PidGains {
+pub(super) fn to_gains(p: &ParallelPid, min: f64, max: f64, b: f64) -> PidGains {
     PidGains {
         kp: p.kp,
         ki: p.ki,
@@ -32,7 +32,7 @@ pub(super) struct Candidate {
 }
 
 /// How long a step of a loop designed at ω is watched: long enough for it to settle.
-fn horizon(omega: f64) -> f64 {
+pub(super) fn horizon(omega: f64) -> f64 {
     (12.0 / omega).clamp(60.0, 400.0)
 }
 
@@ -47,7 +47,7 @@ fn need<'a, T>(
     Ok((p, a))
 }
 
-fn limits_ok(p: &Plants, lp: Loop, rpm: bool) -> Result<(), String> {
+pub(super) fn limits_ok(p: &Plants, lp: Loop, rpm: bool) -> Result<(), String> {
     let l = &p.limits;
     let known = match rpm {
         true => l.max_rpm > l.min_rpm && !l.max_rpm.is_nan(),
@@ -94,6 +94,7 @@ pub(super) fn design_speed(
                 .map_err(|e| e.to_string())?;
             (None, par, 0.0, 1.0, Structure::PI)
         }
+        Method::FeedbackLinearisation => return Err(not_linear(Loop::Speed)),
     };
     let mut gains = base.clone();
     let l = &cx.plants.limits;
@@ -131,6 +132,12 @@ pub(super) fn design_speed(
         },
         gains,
     })
+}
+
+/// A loop whose linearising law is not a design method (yet): its laws are written beside the
+/// linear design (docs/method.md §5.5).
+fn not_linear(lp: Loop) -> String {
+    format!("{lp}: feedback linearisation designs the heading loop only; the {lp} law is written beside the linear design")
 }
 
 /// The speed step: the spec's, or a quarter of the speed range the log's speed maneuvers covered.
@@ -187,6 +194,7 @@ pub(super) fn design_pitch(
             // The reference path's zero on the new pole −1/λ: Y/R = 1/(a2 s² + a1 s + 1).
             (f64::NAN, None, par, lambda / p.a1)
         }
+        Method::FeedbackLinearisation => return Err(not_linear(Loop::Pitch)),
     };
     let mut gains = base.clone();
     let lim = cx.plants.limits.fin_limit_rad;
@@ -284,13 +292,18 @@ pub(super) fn design_depth(cx: &Ctx, base: &GainSet, omega: f64) -> Result<Candi
 
 /// Heading at ω by `method`: the PID of pole placement (docs/method.md §5.3; where K_d would be
 /// negative, α = α_c, K_d = 0); or the IMC PD (λ = 1/ω, the zero on the plant pole, K_d ≥ 0),
-/// with SIMC's integral when the spec's `integral` asks for it.
+/// with SIMC's integral when the spec's `integral` asks for it; or by feedback linearisation of
+/// the yaw model (docs/method.md §5.9).
 pub(super) fn design_heading(
     cx: &Ctx,
     base: &GainSet,
     omega: f64,
     method: Method,
 ) -> Result<Candidate, String> {
+    if method == Method::FeedbackLinearisation {
+        // Designed on the yaw model, not on the linear one.
+        return super::linearised::design_heading_linearised(cx, base, omega);
+    }
     let (p, fin) = need(&cx.plants.heading, &cx.plants.rudder, Loop::Heading)?;
     limits_ok(cx.plants, Loop::Heading, false)?;
     let s = &cx.spec.heading;
@@ -316,6 +329,9 @@ pub(super) fn design_heading(
                 1.0
             };
             (f64::NAN, par, b)
+        }
+        Method::FeedbackLinearisation => {
+            return super::linearised::design_heading_linearised(cx, base, omega)
         }
     };
     let mut gains = base.clone();
@@ -456,7 +472,12 @@ pub fn design_at_with(
     omega: f64,
     method: Method,
 ) -> Result<GainSet, String> {
-    let cx = Ctx { spec, plants };
+    let yaw_law = Err("not used in a redesign".to_string());
+    let cx = Ctx {
+        spec,
+        plants,
+        yaw_law: &yaw_law,
+    };
     let c = match lp {
         Loop::Speed => design_speed(&cx, base, omega, method),
         Loop::Pitch => design_pitch(&cx, base, omega, method),

@@ -63,7 +63,9 @@ pub fn margins(l: impl Fn(C) -> C) -> Margins {
                 wc = w[i - 1] + a * (w[i] - w[i - 1]);
             }
         }
-        // Phase crossovers: phase = −180° + k·360°.
+        // Phase crossovers: phase = −180° + k·360°, where |L| < 1: how much the gain may grow.
+        // A crossover where |L| > 1 is a lower gain margin (a conditionally stable loop, as a
+        // PID on a plant with a slow pole, ψ̈ ≈ v, is): the gain may shrink that far.
         let k0 = ((phase[i - 1] + 180.0) / 360.0).floor();
         let k1 = ((phase[i] + 180.0) / 360.0).floor();
         if k0 != k1 {
@@ -71,7 +73,7 @@ pub fn margins(l: impl Fn(C) -> C) -> Margins {
             let a = (target - phase[i - 1]) / (phase[i] - phase[i - 1]);
             let m = mag[i - 1] + a * (mag[i] - mag[i - 1]);
             let g = -20.0 * m.log10();
-            if g < gm {
+            if g > 0.0 && g < gm {
                 gm = g;
             }
         }

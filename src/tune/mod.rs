@@ -5,6 +5,7 @@
 pub mod auto;
 pub mod design;
 pub mod laws;
+pub mod linearised;
 mod loops;
 pub mod margins;
 pub mod output;
@@ -163,10 +164,12 @@ fn step_limits(p: &Plants) -> StepLimits {
     }
 }
 
-/// What every loop's design reads: the spec, the plants, the gains designed so far.
+/// What every loop's design reads: the spec, the plants, and the yaw model for the linearised
+/// heading law (or why there is none).
 struct Ctx<'a> {
     spec: &'a Spec,
     plants: &'a Plants,
+    yaw_law: &'a Result<linearised::YawLawPlant, String>,
 }
 
 /// The rules a design at ω must keep that need no simulation: margins, and (for depth) the
@@ -381,10 +384,13 @@ fn design_loop(
         },
     };
     let mut tried: Vec<(Method, String)> = Vec::new();
-    for m in s.methods(lp) {
+    for m in methods(cx, lp)? {
         match choose(cx, lp, fixed, gains, bandwidth, separation, by(m)) {
             Ok(mut c) => {
-                c.design.why = why_chosen(lp, m, &c.design, &tried);
+                c.design.why = match m {
+                    Method::FeedbackLinearisation => linearised::why_linearised(cx, &c.design),
+                    _ => why_chosen(lp, m, &c.design, &tried),
+                };
                 narrow_band(lp, &mut c.design);
                 return Ok(c);
             }
@@ -392,6 +398,19 @@ fn design_loop(
         }
     }
     Err(refusal(lp, &tried))
+}
+
+/// The methods loop `lp` tries: the spec's on its linear model; for heading, when the linear
+/// model fails its gate, feedback linearisation of the yaw model if that model passes (else
+/// both reasons).
+fn methods(cx: &Ctx, lp: Loop) -> Result<Vec<Method>, String> {
+    match (lp, &cx.plants.heading, cx.yaw_law) {
+        (Loop::Heading, Err(_), Ok(_)) => Ok(vec![Method::FeedbackLinearisation]),
+        (Loop::Heading, Err(linear), Err(yaw)) => Err(format!(
+            "{linear}; and feedback linearisation cannot replace it: {yaw}"
+        )),
+        _ => Ok(cx.spec.methods(lp)),
+    }
 }
 
 /// A loop's error without its leading "loop: ", and of a search that found no ω only the
@@ -435,6 +454,10 @@ fn why_chosen(lp: Loop, m: Method, d: &LoopDesign, tried: &[(Method, String)]) -
             1.0 / d.omega,
             failed.join("; ")
         ),
+        // With the linear model's reason: linearised::why_linearised.
+        Method::FeedbackLinearisation => {
+            format!("{structure} by feedback linearisation (docs/method.md §5.9){band}")
+        }
     }
 }
 
@@ -574,7 +597,7 @@ fn schedule(cx: &Ctx, loops: &[LoopDesign]) -> Vec<ScheduleRow> {
 
 /// What a refused loop's design had to work with: its linear and nonlinear models with their
 /// held-out Fit (or why there is none), and the structures a linear model would have given.
-fn tried_models(models: &Models, lp: Loop) -> String {
+fn tried_models(models: &Models, lp: Loop, linearised: bool) -> String {
     let names: &[&str] = match lp {
         Loop::Speed => &["speed_linear", "surge"],
         Loop::Pitch | Loop::Depth => &["pitch_linear", "pitch"],
@@ -595,10 +618,17 @@ fn tried_models(models: &Models, lp: Loop) -> String {
         Loop::Speed => "PI+feedforward by pole placement, PI by IMC",
         Loop::Pitch => "PID/PI by pole placement, PID by IMC",
         Loop::Depth => "PI by pole placement over the pitch loop",
+        Loop::Heading if linearised => {
+            "PID by feedback linearisation of the yaw model (the linear model failed its gate)"
+        }
         Loop::Heading => "PID/PI by pole placement, PD by IMC",
     };
+    let how = match linearised {
+        true => "designed on the linearised yaw model and checked on the yaw model",
+        false => "each designed on the linear model only (the nonlinear model checks them)",
+    };
     format!(
-        " [models: {}; structures: {structures}, each designed on the linear model only (the nonlinear model checks them)]",
+        " [models: {}; structures: {structures}, {how}]",
         each.join(", ")
     )
 }
@@ -640,9 +670,11 @@ fn verify(
 /// previous set, or the nominal one).
 pub fn tune(models: &Models, spec: &Spec, base: &GainSet) -> TuneResult {
     let plants = Plants::from_models(models, spec);
+    let yaw_law = linearised::yaw_law_plant(models, spec, plants.speed.as_ref().ok().map(|s| s.u0));
     let cx = Ctx {
         spec,
         plants: &plants,
+        yaw_law: &yaw_law,
     };
     let mut with_laws = base.clone();
     let mut laws = laws::design_schedule_and_allocation(&plants, spec, &mut with_laws);
@@ -655,16 +687,25 @@ pub fn tune(models: &Models, spec: &Spec, base: &GainSet) -> TuneResult {
         .and_then(|t| Params::from_toml(t, "the log's scenario").ok())
         .map(Vehicle::new);
     verify_loops(&cx, &mut loops, &gains, truth.as_ref());
+    let linearised = plants.heading.is_err() && yaw_law.is_ok();
     for l in loops.iter_mut() {
         if let Some(why) = l.refused.as_mut() {
-            why.push_str(&tried_models(models, l.name));
+            why.push_str(&tried_models(
+                models,
+                l.name,
+                linearised && l.name == Loop::Heading,
+            ));
         }
     }
-    // Refused loops keep the base gains.
+    // Refused loops keep the base gains (and, for heading, its laws).
     for l in loops.iter().filter(|l| l.refused.is_some()) {
         *gains.loop_gains_mut(l.name) = *base.loop_gains(l.name);
-        if l.name == Loop::Speed {
-            gains.speed_feedforward_rpm_per_m_s = base.speed_feedforward_rpm_per_m_s;
+        match l.name {
+            Loop::Speed => gains.speed_feedforward_rpm_per_m_s = base.speed_feedforward_rpm_per_m_s,
+            Loop::Heading => {
+                gains.feedback_linearisation.heading = base.feedback_linearisation.heading;
+            }
+            _ => {}
         }
     }
     let schedule = schedule(&cx, &loops);

@@ -172,7 +172,7 @@ fn pick<'a>(
 
 /// Gate: the held-out Fit and the relative standard errors of the key parameters, both of the
 /// model the loop is designed on. No held-out Fit, or an unknown σ, refuses too.
-fn gate(
+pub(super) fn gate(
     loop_name: Loop,
     r: &EstimatorResult,
     from: &Provenance,

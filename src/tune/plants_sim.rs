@@ -190,8 +190,11 @@ impl NonlinearPlant {
 
 impl Plant for NonlinearPlant {
     fn feedback(&self) -> Feedback {
+        // No sway or roll model: v = p = 0 (the yaw model's u·v and p·q terms rest).
         Feedback {
             u: self.u,
+            v: 0.0,
+            p: 0.0,
             z: self.z,
             theta: self.theta,
             q: self.q,
@@ -252,11 +255,15 @@ impl Plant for NonlinearPlant {
 /// from the operating point: u̇ = (K(n − n0) − (u − u0))/T (n the propeller speed, or its
 /// command where the speed model already holds the propeller lag); a2θ̈ + a1θ̇ + θ = Kδe;
 /// ż = −u0θ + w with the linearised heave model ẇ = θ1w + θ3u0q + θ4u0²δe where it exists;
-/// Tṙ + r = Kδr, ψ̇ = r.
+/// Tṙ + r = Kδr, ψ̇ = r. Without a linear heading model, the yaw model the linearised heading
+/// law inverts, at u0 with v = p = D = 0 (ṙ = θ1r + θ2|r|r + θ3u0²δr): with that law the
+/// design's ψ̈ = v behind the rudder servo.
 pub struct LinearPlant {
     speed: Option<(f64, f64, f64)>,
     pitch: Option<(f64, f64, f64)>,
     heading: Option<(f64, f64)>,
+    /// θ1, θ2 and θ3·u0² of the yaw model (used only without `heading`).
+    yaw: Option<(f64, f64, f64)>,
     heave: Option<Named>,
     prop: Option<Actuator>,
     elevator: Option<Actuator>,
@@ -284,6 +291,15 @@ impl LinearPlant {
             speed: sp.map(|s| (s.k, s.t_s, s.u0)),
             pitch: p.pitch.as_ref().ok().map(|s| (s.k, s.a1, s.a2)),
             heading: p.heading.as_ref().ok().map(|s| (s.k, s.t_s)),
+            yaw: p
+                .nonlinear
+                .yaw
+                .as_ref()
+                .filter(|_| p.heading.is_err())
+                .map(|y| {
+                    let th = |n: &str| y.get(n).copied().filter(|v| v.is_finite()).unwrap_or(0.0);
+                    (th("th1"), th("th2"), th("th3") * u_start * u_start)
+                }),
             heave: p.nonlinear.heave.clone(),
             prop: p
                 .propeller
@@ -310,8 +326,11 @@ impl LinearPlant {
 
 impl Plant for LinearPlant {
     fn feedback(&self) -> Feedback {
+        // No sway or roll model: v = p = 0 (the yaw model's u·v and p·q terms rest).
         Feedback {
             u: self.u,
+            v: 0.0,
+            p: 0.0,
             z: self.z,
             theta: self.theta,
             q: self.q,
@@ -364,6 +383,9 @@ impl Plant for LinearPlant {
             }
             if let Some((k, t)) = self.heading {
                 self.r += h * (k * dr - self.r) / t;
+                self.psi += h * self.r;
+            } else if let Some((th1, th2, b)) = self.yaw {
+                self.r += h * (th1 * self.r + th2 * self.r.abs() * self.r + b * dr);
                 self.psi += h * self.r;
             }
             self.z += h * (-self.u0 * self.theta + self.w);

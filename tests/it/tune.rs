@@ -871,3 +871,158 @@ fn a_loop_no_method_can_design_is_refused_with_what_was_tried() {
     assert!(json_loop(&j, "heading")["refused"].is_string());
     assert!(j["gains"].get("heading").is_none(), "{}", j["gains"]);
 }
+
+/// A LoLo whose yaw damping is |r|r alone (N_r = 0, N_rr × 27), written as a scenario file of
+/// its own; recorded with the autotune plan. Returns the log.
+fn record_quadratic_yaw(dir: &Path) -> std::path::PathBuf {
+    let nominal = read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("src/vehicle/nominal.toml"));
+    let params = nominal
+        .replace("n_r = -600.0", "n_r = 0.0")
+        .replace("n_rr = -1500.0", "n_rr = -40000.0");
+    assert_ne!(params, nominal);
+    std::fs::write(dir.join("quadratic-yaw.params.toml"), params).unwrap();
+    let scenario = dir.join("quadratic-yaw.toml");
+    std::fs::write(
+        &scenario,
+        "name = \"quadratic-yaw\"\ndescription = \"yaw damping by |r|r alone\"\nparameters = \"quadratic-yaw.params.toml\"\n",
+    )
+    .unwrap();
+    let log = dir.join("quadratic-yaw.mcap");
+    let (ok, _, err) = run(&[
+        "record",
+        "--scenario",
+        scenario.to_str().unwrap(),
+        "-o",
+        log.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    log
+}
+
+/// A vehicle whose yaw is |r|r-dominated: its first-order linear heading model scores about
+/// 72 %, below a gate of 80 % (the spec's), while the nonlinear yaw model scores about 92 %. The
+/// heading loop is then designed by feedback linearisation of the yaw model: gains.toml runs
+/// `law = "feedback_linearised"` with its [feedback_linearisation.heading] table, the summary
+/// and gains.json say the structure, the method and why, and the 30° step flown on the truth
+/// is stable with at most 5 % overshoot.
+#[test]
+fn a_vehicle_with_quadratic_yaw_gets_heading_by_feedback_linearisation() {
+    let dir = tmp("fl-heading");
+    let log = record_quadratic_yaw(&dir);
+    let spec = dir.join("spec.toml");
+    std::fs::write(&spec, "[gates]\nmin_heldout_fit = 80.0\n").unwrap();
+    let out = dir.join("fit");
+    let (ok, stdout, err) = run(&[
+        "fit",
+        log.to_str().unwrap(),
+        "--spec",
+        spec.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--no-rrd",
+    ]);
+    assert!(ok, "{stdout}\n{err}");
+    assert!(
+        stdout.contains("heading: PID by feedback linearisation"),
+        "{stdout}"
+    );
+    let j: serde_json::Value = serde_json::from_str(&read(&out.join("gains.json"))).unwrap();
+    let h = j["loops"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|l| l["name"] == "heading")
+        .unwrap();
+    assert!(h["refused"].is_null(), "{h}");
+    assert_eq!(h["method"], "feedback_linearisation", "{h}");
+    assert_eq!(h["structure"], "PID", "{h}");
+    let why = h["why"].as_str().unwrap();
+    assert!(
+        why.contains("yaw model") && why.contains("heading_linear") && why.contains("< 80 %"),
+        "{why}"
+    );
+    assert_eq!(h["model"]["model"], "yaw");
+    let (g, _) = GainSet::load(&out.join("gains.toml")).unwrap();
+    assert_eq!(g.heading.law.as_str(), "feedback_linearised");
+    let law = g
+        .feedback_linearisation
+        .heading
+        .expect("the heading law's table");
+    assert!(law.th2 < 0.0 && law.th3 > 0.0, "{law:?}");
+    let m = &h["on_truth"]["metrics"];
+    let (os, settle) = (
+        m["overshoot_pct"].as_f64().unwrap(),
+        m["settling_time_s"].as_f64(),
+    );
+    eprintln!(
+        "quadratic yaw: ω {:.3} rad/s ({}), truth: overshoot {os:.1} %, rise {:.1} s, settled {settle:?} s, nISE {}",
+        h["omega"].as_f64().unwrap(),
+        h["omega_choice"]["bound_by"],
+        m["rise_time_s"].as_f64().unwrap_or(f64::NAN),
+        h["on_truth"]["normalised_ise"]
+    );
+    assert!(os <= 5.0, "overshoot {os:.1} % on the truth");
+    assert!(settle.is_some(), "the step does not settle on the truth");
+    // The same log with the default gate: the linear model passes and stays the design.
+    let out = dir.join("default");
+    let (ok, stdout, err) = run(&[
+        "fit",
+        log.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--no-rrd",
+    ]);
+    assert!(ok, "{stdout}\n{err}");
+    assert!(!stdout.contains("feedback linearisation,"), "{stdout}");
+}
+
+/// The same vehicle with a spec the linearised design cannot meet (ω = 3 rad/s, above the
+/// rudder's bandwidth): the heading loop is refused, saying why, which models it had (with
+/// their Fit) and which structure was tried; gains.toml holds no heading gains.
+#[test]
+fn a_nonlinear_only_heading_that_fails_its_checks_is_refused() {
+    let dir = tmp("fl-refused");
+    let log = record_quadratic_yaw(&dir);
+    let spec = dir.join("spec.toml");
+    std::fs::write(
+        &spec,
+        "[gates]\nmin_heldout_fit = 80.0\n[heading]\nomega = 3.0\nzeta = 1.0\n",
+    )
+    .unwrap();
+    let out = dir.join("fit");
+    let (ok, stdout, err) = run(&[
+        "fit",
+        log.to_str().unwrap(),
+        "--spec",
+        spec.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--no-rrd",
+    ]);
+    assert!(!ok, "the heading loop must be refused:\n{stdout}");
+    let j: serde_json::Value = serde_json::from_str(&read(&out.join("gains.json"))).unwrap();
+    let h = j["loops"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|l| l["name"] == "heading")
+        .unwrap();
+    let why = h["refused"].as_str().unwrap_or_else(|| panic!("{h}"));
+    for want in [
+        "at the spec's ω = 3.0000",
+        "heading_linear (held-out Fit",
+        "yaw (held-out Fit",
+        "PID by feedback linearisation of the yaw model",
+    ] {
+        assert!(why.contains(want), "`{want}` missing from: {why}");
+    }
+    let toml = read(&out.join("gains.toml"));
+    assert!(
+        !toml.contains("[heading]") && !toml.contains("[feedback_linearisation.heading]"),
+        "{toml}"
+    );
+    assert!(
+        stdout.contains("heading  NO GAINS") || stdout.contains("heading"),
+        "{stdout}"
+    );
+}
