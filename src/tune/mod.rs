@@ -407,7 +407,8 @@ fn methods(cx: &Ctx, lp: Loop) -> Result<Vec<Method>, String> {
     match (lp, &cx.plants.heading, cx.yaw_law) {
         (Loop::Heading, Err(_), Ok(_)) => Ok(vec![Method::FeedbackLinearisation]),
         (Loop::Heading, Err(linear), Err(yaw)) => Err(format!(
-            "{linear}; and feedback linearisation cannot replace it: {yaw}"
+            "{linear}; and feedback linearisation cannot replace it: {}",
+            yaw.strip_prefix("heading: ").unwrap_or(yaw)
         )),
         _ => Ok(cx.spec.methods(lp)),
     }
@@ -687,7 +688,8 @@ pub fn tune(models: &Models, spec: &Spec, base: &GainSet) -> TuneResult {
         .and_then(|t| Params::from_toml(t, "the log's scenario").ok())
         .map(Vehicle::new);
     verify_loops(&cx, &mut loops, &gains, truth.as_ref());
-    let linearised = plants.heading.is_err() && yaw_law.is_ok();
+    // Without a linear heading model, the linearised law was the heading loop's one try.
+    let linearised = plants.heading.is_err();
     for l in loops.iter_mut() {
         if let Some(why) = l.refused.as_mut() {
             why.push_str(&tried_models(

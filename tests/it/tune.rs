@@ -836,12 +836,34 @@ fn heading_by_imc_is_a_pd_with_a_positive_derivative_or_a_simc_pid() {
 #[test]
 fn a_loop_no_method_can_design_is_refused_with_what_was_tried() {
     let dir = tmp("tried");
-    // Only the nonlinear yaw model is good: the linear heading model fails its gate.
-    let (ok, out, toml, _) = tune_changed(
+    // Only the nonlinear yaw model is good: the linear heading model fails its gate, and the
+    // heading loop is designed by feedback linearisation of the yaw model instead, saying why.
+    let (ok, out, _, j) = tune_changed(
         &dir,
         "nonlinear-only",
         |v| {
             each_result(v, &["heading_linear"], |r| {
+                r["fit"]["heldout_mean"] = 55.0.into()
+            })
+        },
+        None,
+    );
+    assert!(ok, "{out}");
+    let l = json_loop(&j, "heading");
+    assert_eq!(l["method"], "feedback_linearisation", "{l}");
+    assert!(
+        l["why"]
+            .as_str()
+            .unwrap()
+            .contains("held-out Fit of 55.0 % < 70 %"),
+        "{l}"
+    );
+    // Neither model is good: refused with both reasons and both models' Fit.
+    let (ok, out, toml, _) = tune_changed(
+        &dir,
+        "neither",
+        |v| {
+            each_result(v, &["heading_linear", "yaw"], |r| {
                 r["fit"]["heldout_mean"] = 55.0.into()
             })
         },
@@ -853,9 +875,10 @@ fn a_loop_no_method_can_design_is_refused_with_what_was_tried() {
         .find(|l| l.starts_with("heading  NO GAINS"))
         .unwrap();
     assert!(
-        line.contains("heading_linear (held-out Fit 55.0 %)")
-            && line.contains("yaw (held-out Fit")
-            && line.contains("PD by IMC"),
+        line.contains("feedback linearisation cannot replace it: the model (yaw IV)")
+            && line.contains("PID by feedback linearisation of the yaw model")
+            && line.contains("heading_linear (held-out Fit 55.0 %)")
+            && line.contains("yaw (held-out Fit 55.0 %)"),
         "{line}"
     );
     // A spec's ω far too fast for the rudder: every method fails the checks on the identified
