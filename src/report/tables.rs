@@ -385,7 +385,12 @@ pub fn laws_line(g: &crate::control::GainSet) -> String {
                 a.max_dn_rpm
             )
         })
-        .unwrap_or_else(|| "heading by the rudders".into());
+        .unwrap_or_else(|| match g.heading.law {
+            crate::control::laws::Law::FeedbackLinearised => {
+                "heading feedback_linearised by the rudders".into()
+            }
+            crate::control::laws::Law::Pid => "heading by the rudders".into(),
+        });
     let fl = &g.feedback_linearisation;
     format!(
         "{schedule}; {heading}; speed {}{}; pitch {}{}",

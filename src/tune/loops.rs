@@ -31,7 +31,9 @@ pub(super) struct Candidate {
     pub(super) gains: GainSet,
 }
 
-/// How long a step of a loop designed at ω is watched: long enough for it to settle.
+/// How long a step of a loop designed at ω is watched first, s: twice the time a ζ = 1 design
+/// takes to settle to 2 % (about 6/ω). A step that has not settled by then is watched longer
+/// (`super::watched_long`).
 pub(super) fn horizon(omega: f64) -> f64 {
     (12.0 / omega).clamp(60.0, 400.0)
 }

@@ -208,13 +208,40 @@ fn model_rules(cx: &Ctx, c: &Candidate) -> Vec<String> {
     let Some(test) = c.design.step else {
         return vec![];
     };
-    let r = run_step(
-        &mut NonlinearPlant::trimmed(cx.plants, test.start_speed(), 20.0),
-        &c.gains,
-        &test,
-        &step_limits(cx.plants),
-    );
+    let (r, test) = on_model(cx, &c.gains, test);
     step_rules(cx, &r, &test)
+}
+
+/// The step `test` on the identified nonlinear model, watched longer (`watched_long`) when it
+/// has not settled by the end of its horizon; the response and the test it was run with.
+fn on_model(cx: &Ctx, gains: &GainSet, test: StepTest) -> (Response, StepTest) {
+    let run = |t: &StepTest| {
+        run_step(
+            &mut NonlinearPlant::trimmed(cx.plants, t.start_speed(), 20.0),
+            gains,
+            t,
+            &step_limits(cx.plants),
+        )
+    };
+    let r = run(&test);
+    if !r.metrics().settling_time_s.is_nan() {
+        return (r, test);
+    }
+    let long = watched_long(test);
+    (run(&long), long)
+}
+
+/// A step watched 20/ω instead of 12/ω (at most 400 s): the identified model's tail may be
+/// slower than the design's, which a horizon at the edge turned into ω's that depend on the
+/// recording (slow-heavy's heading, designed on its ARX model, settles in 11.6–12/ω on its yaw
+/// model: PID at 0.145 rad/s on seeds 1 and 2, PI at α_c and 0.110 rad/s on seed 3).
+fn watched_long(test: StepTest) -> StepTest {
+    StepTest {
+        horizon_s: (test.horizon_s * 20.0 / 12.0)
+            .min(400.0)
+            .max(test.horizon_s),
+        ..test
+    }
 }
 
 fn step_rules(cx: &Ctx, r: &Response, test: &StepTest) -> Vec<String> {
@@ -499,6 +526,9 @@ fn verify_loops(cx: &Ctx, loops: &mut [LoopDesign], gains: &GainSet, truth: Opti
     let lim = step_limits(cx.plants);
     for l in loops.iter_mut().filter(|l| l.refused.is_none()) {
         let Some(test) = l.step else { continue };
+        // Every check of the loop watches as long as its step on the identified model needs.
+        let test = on_model(cx, gains, test).1;
+        l.step = Some(test);
         let depth0 = 20.0;
         let reference = run_step(
             &mut LinearPlant::new(cx.plants, test.start_speed(), depth0),

@@ -1049,3 +1049,73 @@ fn a_nonlinear_only_heading_that_fails_its_checks_is_refused() {
         "{stdout}"
     );
 }
+
+/// The same vehicle recorded with seeds 1, 2 and 3 gets gains for the same loops, by the same
+/// structure and method, with each loop's ω within 25 % across the seeds (slow-heavy: its
+/// heading's step on the identified model settles in about 12/ω, where the first horizon ends;
+/// seed 3 fell to PI at α_c and 0.110 rad/s against PID at 0.145 before).
+#[test]
+fn the_same_vehicle_gets_the_same_loops_across_seeds() {
+    let dir = tmp("seeds");
+    let scenario = "slow-heavy";
+    let mut per_seed: Vec<Vec<(String, String, String, f64)>> = Vec::new();
+    for seed in ["1", "2", "3"] {
+        let log = dir.join(format!("{scenario}-{seed}.mcap"));
+        let (ok, _, err) = run(&[
+            "record",
+            "--scenario",
+            scenario,
+            "--seed",
+            seed,
+            "-o",
+            log.to_str().unwrap(),
+        ]);
+        assert!(ok, "{err}");
+        let out = dir.join(format!("{scenario}-{seed}.fit"));
+        let (ok, stdout, err) = run(&[
+            "fit",
+            log.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--no-rrd",
+        ]);
+        assert!(ok, "{scenario} seed {seed}: {stdout}\n{err}");
+        let j: serde_json::Value = serde_json::from_str(&read(&out.join("gains.json"))).unwrap();
+        per_seed.push(
+            j["loops"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|l| {
+                    let s = |k: &str| l[k].as_str().unwrap_or("").to_string();
+                    (
+                        s("name"),
+                        s("structure"),
+                        s("method"),
+                        l["omega"].as_f64().unwrap(),
+                    )
+                })
+                .collect(),
+        );
+    }
+    for (i, first) in per_seed[0].iter().enumerate() {
+        let omegas: Vec<f64> = per_seed.iter().map(|s| s[i].3).collect();
+        eprintln!("{scenario} {}: ω {omegas:.3?} rad/s", first.0);
+        for (seed, s) in per_seed.iter().enumerate() {
+            assert_eq!(
+                (&s[i].0, &s[i].1, &s[i].2),
+                (&first.0, &first.1, &first.2),
+                "seed {}",
+                seed + 1
+            );
+        }
+        let (lo, hi) = omegas
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), w| (a.min(*w), b.max(*w)));
+        assert!(
+            hi <= 1.25 * lo,
+            "{scenario} {}: ω from {lo:.4} to {hi:.4} rad/s across the seeds",
+            first.0
+        );
+    }
+}
