@@ -3,8 +3,8 @@
 //! flies them; `evaluate`'s case 2 against case 1 at the propeller limit, and its studies.
 
 use crate::common::{run, shipped_log, tmp};
-use lolo_id::control::laws::{Allocation, Law};
-use lolo_id::control::GainSet;
+use lolo_id::control::laws::{Allocation, HeadingLinearising, Law};
+use lolo_id::control::{Feedback, GainSet, HeadingLoop};
 
 fn read(p: &std::path::Path) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
@@ -182,4 +182,115 @@ fn case_2_differs_from_case_1_at_the_propeller_limit_and_the_laws_hold() {
     assert!(num(combined, "peak_dn_rpm") > 100.0 && num(combined, "settling_s").is_finite());
     let stuck = at("rudders stuck", "1.", "Δn alone");
     assert!(num(stuck, "settling_s").is_finite(), "{stuck:?}");
+}
+
+/// The feedback-linearised heading law on a vehicle that is exactly its yaw model
+/// (ṙ = θ1r + θ2|r|r + θ3u²δr + θ4D + θ_uv·u·v + θ_pq·p·q, ψ̇ = r, ideal rudder), with a sway
+/// velocity, roll and pitch rates and a differential thrust that the law must cancel: the
+/// closed loop is ψ̈ = v exactly, so the step is the design's ω²/(s² + 2ζωs + ω²) at every
+/// speed: for ζ = 1, 1 − (1 + ωt)e^(−ωt). Tolerance 1 % of the step: Euler at 1 ms.
+#[test]
+fn the_linearised_heading_law_gives_the_design_response_at_every_speed() {
+    let (w, z, a) = (0.3_f64, 1.0_f64, 1.0_f64);
+    let l = HeadingLinearising {
+        th1: -0.05,
+        th2: -8.0,
+        th3: -0.11,
+        th4: 2e-7,
+        th_uv: 0.04,
+        th_pq: -0.3,
+        min_speed_m_s: 0.3,
+        kp: (1.0 + 2.0 * z * a) * w * w,
+        ki: a * w.powi(3),
+        kd: (a + 2.0 * z) * w,
+        setpoint_weight: 1.0 / (1.0 + 2.0 * z * a),
+    };
+    let mut g = GainSet::nominal();
+    g.heading.law = Law::FeedbackLinearised;
+    g.heading.output_min = -10.0;
+    g.heading.output_max = 10.0;
+    g.feedback_linearisation.heading = Some(l);
+    let (dt, step, d) = (0.001, 0.5, 4.0e4);
+    for u in [0.8, 1.5, 2.0] {
+        let mut h = HeadingLoop::new(&g);
+        let (mut psi, mut r) = (0.0_f64, 0.0_f64);
+        let hold = Feedback {
+            u,
+            ..Feedback::default()
+        };
+        h.allocated(0.0, &hold, (0.0, d), (-1e9, 1e9), dt);
+        let mut worst: f64 = 0.0;
+        for k in 0..(60.0 / dt) as usize {
+            let t = k as f64 * dt;
+            let (v, p, q) = (0.1 * (0.3 * t).sin(), 0.05 * t.cos(), 0.02);
+            let fb = Feedback {
+                u,
+                v,
+                p,
+                q,
+                psi,
+                r,
+                ..Feedback::default()
+            };
+            let dr = h.allocated(step, &fb, (0.0, d), (-1e9, 1e9), dt).rudder_rad;
+            let rd = l.th1 * r
+                + l.th2 * r.abs() * r
+                + l.th3 * u * u * dr
+                + l.th4 * d
+                + l.th_uv * u * v
+                + l.th_pq * p * q;
+            r += rd * dt;
+            psi += r * dt;
+            let want = step * (1.0 - (1.0 + w * (t + dt)) * (-w * (t + dt)).exp());
+            worst = worst.max((psi - want).abs());
+        }
+        assert!(worst < 0.01 * step, "u {u}: largest deviation {worst} rad");
+    }
+}
+
+/// The rudder limit is the acceleration limit: a step too large for the rudder holds it at
+/// its limit and the integrator does not wind up (the step ends without overshoot beyond
+/// the design's).
+#[test]
+fn the_linearised_heading_law_keeps_the_rudder_within_its_limit() {
+    let l = HeadingLinearising {
+        th1: -0.2,
+        th2: -2.0,
+        th3: -0.1,
+        th4: 0.0,
+        th_uv: 0.0,
+        th_pq: 0.0,
+        min_speed_m_s: 0.3,
+        kp: 3.0 * 0.25,
+        ki: 0.125,
+        kd: 1.5,
+        setpoint_weight: 1.0 / 3.0,
+    };
+    let mut g = GainSet::nominal();
+    g.heading.law = Law::FeedbackLinearised;
+    g.heading.output_min = -0.35;
+    g.heading.output_max = 0.35;
+    g.feedback_linearisation.heading = Some(l);
+    let mut h = HeadingLoop::new(&g);
+    let (dt, u) = (0.01, 1.5);
+    let (mut psi, mut r, mut peak) = (0.0_f64, 0.0_f64, 0.0_f64);
+    let mut largest: f64 = 0.0;
+    for _ in 0..(120.0 / dt) as usize {
+        let fb = Feedback {
+            u,
+            psi,
+            r,
+            ..Feedback::default()
+        };
+        let dr = h
+            .allocated(1.5, &fb, (0.0, 0.0), (-1e9, 1e9), dt)
+            .rudder_rad;
+        largest = largest.max(dr.abs());
+        r += dt * (l.th1 * r + l.th2 * r.abs() * r + l.th3 * u * u * dr);
+        psi += r * dt;
+        peak = peak.max(psi);
+    }
+    assert!(largest <= 0.35 + 1e-12, "rudder {largest}");
+    assert!((psi - 1.5).abs() < 0.01, "ends at {psi}");
+    assert!(peak < 1.5 * 1.05, "peak {peak}: wound up");
 }

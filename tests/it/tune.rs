@@ -411,7 +411,9 @@ fn every_gate_trips_through_the_binary() {
         |v| {
             each_result(v, &["heading_linear"], |r| {
                 set_param(r, "tau", "value", (-3.0).into())
-            })
+            });
+            // A good yaw model would design heading by feedback linearisation instead.
+            each_result(v, &["yaw"], |r| r["fit"]["heldout_mean"] = 55.0.into())
         },
         None,
     );
