@@ -1024,7 +1024,7 @@ fn a_nonlinear_only_heading_that_fails_its_checks_is_refused() {
         out.to_str().unwrap(),
         "--no-rrd",
     ]);
-    assert!(!ok, "the heading loop must be refused:\n{stdout}");
+    assert!(!ok, "the heading loop must be refused:\n{stdout}\n{err}");
     let j: serde_json::Value = serde_json::from_str(&read(&out.join("gains.json"))).unwrap();
     let h = j["loops"]
         .as_array()
@@ -1046,10 +1046,7 @@ fn a_nonlinear_only_heading_that_fails_its_checks_is_refused() {
         !toml.contains("[heading]") && !toml.contains("[feedback_linearisation.heading]"),
         "{toml}"
     );
-    assert!(
-        stdout.contains("heading  NO GAINS") || stdout.contains("heading"),
-        "{stdout}"
-    );
+    assert!(stdout.contains("heading  NO GAINS"), "{stdout}");
 }
 
 /// The same vehicle recorded with seeds 1, 2 and 3 gets gains for the same loops, by the same
