@@ -5,8 +5,8 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 use super::laws::{
-    Allocated, Allocation, HeadingAllocation, Law, Linearising, PitchLinearising, Schedule,
-    SpeedLinearising,
+    differential_thrust, Allocated, Allocation, HeadingAllocation, HeadingLinearising, Law,
+    Linearising, PitchLinearising, Schedule, SpeedLinearising, YawState,
 };
 use super::pid::{Pid, PidGains, Prefilter};
 use super::ControlError;
@@ -180,16 +180,13 @@ impl GainSet {
         };
         needs(Loop::Speed, self.speed.law, fl.speed.is_some())?;
         needs(Loop::Pitch, self.pitch.law, fl.pitch.is_some())?;
-        for (name, law) in [
-            (Loop::Depth, self.depth.law),
-            (Loop::Heading, self.heading.law),
-        ] {
-            if !law.is_pid() {
-                return Err(bad(
-                    &format!("{name}.law"),
-                    "feedback linearisation is available for the speed and pitch loops only".into(),
-                ));
-            }
+        needs(Loop::Heading, self.heading.law, fl.heading.is_some())?;
+        if !self.depth.law.is_pid() {
+            return Err(bad(
+                "depth.law",
+                "feedback linearisation is available for the speed, pitch and heading loops only"
+                    .into(),
+            ));
         }
         if let Some(s) = &fl.speed {
             s.validate()
@@ -198,6 +195,10 @@ impl GainSet {
         if let Some(p) = &fl.pitch {
             p.validate()
                 .map_err(|w| bad("feedback_linearisation.pitch", w))?;
+        }
+        if let Some(h) = &fl.heading {
+            h.validate()
+                .map_err(|w| bad("feedback_linearisation.heading", w))?;
         }
         if let Some(s) = &self.schedule {
             s.validate().map_err(|w| bad("schedule", w))?;
@@ -269,6 +270,10 @@ impl GainSet {
                     .feedback_linearisation
                     .pitch
                     .filter(|_| has(Loop::Pitch)),
+                heading: self
+                    .feedback_linearisation
+                    .heading
+                    .filter(|_| has(Loop::Heading)),
             })
             .filter(|l| !l.is_empty()),
         };
@@ -300,12 +305,17 @@ struct PartialGainSet {
     feedback_linearisation: Option<Linearising>,
 }
 
-/// What the controller measures (NED/FRD, rad).
+/// What the controller measures (NED/FRD; m, m/s, rad, rad/s): the navigation's body
+/// velocities, depth, attitude and body rates.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Feedback {
     pub u: f64,
+    /// Sway velocity, m/s (the linearised heading law's Munk term θ_uv·u·v).
+    pub v: f64,
     pub z: f64,
     pub theta: f64,
+    /// Roll rate, rad/s (the linearised heading law's θ_pq·p·q).
+    pub p: f64,
     pub q: f64,
     pub psi: f64,
     pub r: f64,
@@ -488,7 +498,9 @@ fn scaled(g: &PidGains, f: f64) -> PidGains {
 
 /// Heading PID with the error wrapped to (−π, π] and the yaw rate r as the derivative; its
 /// output goes to the rudders (scheduled over speed when the gain set says so) or through the
-/// heading allocation to the rudders and the propeller difference.
+/// heading allocation to the rudders and the propeller difference. With the linearised law the
+/// PID's output is the yaw acceleration v, turned into a rudder angle by the inverted yaw model
+/// (the rudders alone; the law divides by u² itself, so no schedule).
 #[derive(Debug, Clone)]
 pub struct HeadingLoop {
     pid: Pid,
@@ -496,17 +508,62 @@ pub struct HeadingLoop {
     base: PidGains,
     schedule: Option<Schedule>,
     allocation: Option<HeadingAllocation>,
+    linearising: Option<HeadingLinearising>,
 }
 
 impl HeadingLoop {
     pub fn new(g: &GainSet) -> HeadingLoop {
+        let linearising = g
+            .feedback_linearisation
+            .heading
+            .filter(|_| g.heading.law == Law::FeedbackLinearised);
+        let base = match linearising {
+            Some(l) => PidGains {
+                kp: l.kp,
+                ki: l.ki,
+                kd: l.kd,
+                setpoint_weight: l.setpoint_weight,
+                ..g.heading
+            },
+            None => g.heading,
+        };
         HeadingLoop {
-            pid: Pid::new(g.heading),
+            pid: Pid::new(base),
             pre: Prefilter::default(),
-            base: g.heading,
+            base,
             schedule: g.schedule,
             allocation: g.heading_allocation,
+            linearising,
         }
+    }
+
+    /// v = K_p·(b·ψ_ref − ψ) + K_i·∫e − K_d·r on ψ̈ = v, then δr = (v − cancelled)/(θ3·u²); the
+    /// PID's limits are the accelerations the rudder limits allow here, so its integrator stops
+    /// where the rudder does. `d` is the differential thrust |n1|n1 − |n2|n2, RPM².
+    fn linearised(
+        &mut self,
+        l: &HeadingLinearising,
+        psi_ref: f64,
+        fb: &Feedback,
+        d: f64,
+        dt: f64,
+    ) -> f64 {
+        let (lo, hi) = (self.base.output_min, self.base.output_max);
+        let x = YawState {
+            r: fb.r,
+            p: fb.p,
+            q: fb.q,
+            u: fb.u,
+            v: fb.v,
+            d,
+        };
+        let c = l.cancelled(&x);
+        let b = l.authority(fb.u);
+        let (a1, a2) = (c + b * lo, c + b * hi);
+        self.pid.gains.output_min = a1.min(a2);
+        self.pid.gains.output_max = a1.max(a2);
+        let v = self.demand(psi_ref, fb, dt);
+        l.rudder(v, &x).clamp(lo, hi)
     }
 
     /// The PID's output: a rudder angle (at the design speed, when allocated), rad.
@@ -525,15 +582,22 @@ impl HeadingLoop {
         self.demand(psi_ref, fb, dt)
     }
 
-    /// Rudder angle and Δn with the propellers at `n` RPM within [min_rpm, max_rpm].
+    /// Rudder angle and Δn with the propellers at `n` RPM within [min_rpm, max_rpm]; `d` is
+    /// the differential thrust the propellers were last commanded, RPM² (for the linearised law).
     pub fn allocated(
         &mut self,
         psi_ref: f64,
         fb: &Feedback,
-        n: f64,
+        (n, d): (f64, f64),
         rpm_limits: (f64, f64),
         dt: f64,
     ) -> Allocated {
+        if let Some(l) = self.linearising {
+            return Allocated {
+                rudder_rad: self.linearised(&l, psi_ref, fb, d, dt),
+                ..Allocated::default()
+            };
+        }
         match self.allocation {
             Some(a) if a.mode != Allocation::Rudder => {
                 let dv = self.demand(psi_ref, fb, dt);
@@ -583,6 +647,8 @@ pub struct Autopilot {
     schedule: Option<Schedule>,
     /// The speed of the last update, m/s (the schedule's factor at a retune).
     last_u: f64,
+    /// The differential thrust of the last command, RPM² (the linearised heading law's θ4 term).
+    last_d: f64,
 }
 
 impl Autopilot {
@@ -594,6 +660,7 @@ impl Autopilot {
             rpm_limits: (g.speed.output_min, g.speed.output_max),
             schedule: g.schedule,
             last_u: f64::NAN,
+            last_d: 0.0,
         }
     }
 
@@ -621,8 +688,10 @@ impl Autopilot {
             d.inner.retune(scaled(&g.pitch, f));
         }
         let h = &mut self.heading;
-        h.base = g.heading;
-        h.pid.retune(scaled(&g.heading, f));
+        if h.linearising.is_none() {
+            h.base = g.heading;
+            h.pid.retune(scaled(&g.heading, f));
+        }
     }
 
     /// The command for the references; `held_rpm` replaces the speed loop's (open-loop
@@ -642,12 +711,16 @@ impl Autopilot {
             None => self.depth.pitch_reference(r.z, fb, dt) + r.theta_offset,
         };
         let elevator_rad = self.depth.elevator(theta_ref, fb, dt);
-        let a = self.heading.allocated(r.psi, fb, n, self.rpm_limits, dt);
+        let a = self
+            .heading
+            .allocated(r.psi, fb, (n, self.last_d), self.rpm_limits, dt);
         let (lo, hi) = self.rpm_limits;
+        let (n1_rpm, n2_rpm) = ((n + a.dn_rpm).clamp(lo, hi), (n - a.dn_rpm).clamp(lo, hi));
+        self.last_d = differential_thrust(0.5 * (n1_rpm + n2_rpm), 0.5 * (n1_rpm - n2_rpm));
         AutopilotOutput {
             command: Command {
-                n1_rpm: (n + a.dn_rpm).clamp(lo, hi),
-                n2_rpm: (n - a.dn_rpm).clamp(lo, hi),
+                n1_rpm,
+                n2_rpm,
                 rudder_rad: a.rudder_rad,
                 elevator_rad,
             },

@@ -411,7 +411,9 @@ fn every_gate_trips_through_the_binary() {
         |v| {
             each_result(v, &["heading_linear"], |r| {
                 set_param(r, "tau", "value", (-3.0).into())
-            })
+            });
+            // A good yaw model would design heading by feedback linearisation instead.
+            each_result(v, &["yaw"], |r| r["fit"]["heldout_mean"] = 55.0.into())
         },
         None,
     );
@@ -846,12 +848,34 @@ fn heading_by_imc_is_a_pd_with_a_positive_derivative_or_a_simc_pid() {
 #[test]
 fn a_loop_no_method_can_design_is_refused_with_what_was_tried() {
     let dir = tmp("tried");
-    // Only the nonlinear yaw model is good: the linear heading model fails its gate.
-    let (ok, out, toml, _) = tune_changed(
+    // Only the nonlinear yaw model is good: the linear heading model fails its gate, and the
+    // heading loop is designed by feedback linearisation of the yaw model instead, saying why.
+    let (ok, out, _, j) = tune_changed(
         &dir,
         "nonlinear-only",
         |v| {
             each_result(v, &["heading_linear"], |r| {
+                r["fit"]["heldout_mean"] = 55.0.into()
+            })
+        },
+        None,
+    );
+    assert!(ok, "{out}");
+    let l = json_loop(&j, "heading");
+    assert_eq!(l["method"], "feedback_linearisation", "{l}");
+    assert!(
+        l["why"]
+            .as_str()
+            .unwrap()
+            .contains("held-out Fit of 55.0 % < 70 %"),
+        "{l}"
+    );
+    // Neither model is good: refused with both reasons and both models' Fit.
+    let (ok, out, toml, _) = tune_changed(
+        &dir,
+        "neither",
+        |v| {
+            each_result(v, &["heading_linear", "yaw"], |r| {
                 r["fit"]["heldout_mean"] = 55.0.into()
             })
         },
@@ -863,9 +887,10 @@ fn a_loop_no_method_can_design_is_refused_with_what_was_tried() {
         .find(|l| l.starts_with("heading  NO GAINS"))
         .unwrap();
     assert!(
-        line.contains("heading_linear (held-out Fit 55.0 %)")
-            && line.contains("yaw (held-out Fit")
-            && line.contains("PD by IMC"),
+        line.contains("feedback linearisation cannot replace it: the model (yaw IV)")
+            && line.contains("PID by feedback linearisation of the yaw model")
+            && line.contains("heading_linear (held-out Fit 55.0 %)")
+            && line.contains("yaw (held-out Fit 55.0 %)"),
         "{line}"
     );
     // A spec's ω far too fast for the rudder: every method fails the checks on the identified
@@ -880,4 +905,226 @@ fn a_loop_no_method_can_design_is_refused_with_what_was_tried() {
     assert!(line.contains("; IMC: at the spec's ω = 4.0000"), "{line}");
     assert!(json_loop(&j, "heading")["refused"].is_string());
     assert!(j["gains"].get("heading").is_none(), "{}", j["gains"]);
+}
+
+/// A LoLo whose yaw damping is |r|r alone (N_r = 0, N_rr × 27), written as a scenario file of
+/// its own; recorded with the autotune plan. Returns the log.
+fn record_quadratic_yaw(dir: &Path) -> std::path::PathBuf {
+    let nominal = read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("src/vehicle/nominal.toml"));
+    let params = nominal
+        .replace("n_r = -600.0", "n_r = 0.0")
+        .replace("n_rr = -1500.0", "n_rr = -40000.0");
+    assert_ne!(params, nominal);
+    std::fs::write(dir.join("quadratic-yaw.params.toml"), params).unwrap();
+    let scenario = dir.join("quadratic-yaw.toml");
+    std::fs::write(
+        &scenario,
+        "name = \"quadratic-yaw\"\ndescription = \"yaw damping by |r|r alone\"\nparameters = \"quadratic-yaw.params.toml\"\n",
+    )
+    .unwrap();
+    let log = dir.join("quadratic-yaw.mcap");
+    let (ok, _, err) = run(&[
+        "record",
+        "--scenario",
+        scenario.to_str().unwrap(),
+        "-o",
+        log.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    log
+}
+
+/// A vehicle whose yaw is |r|r-dominated: its first-order linear heading model scores about
+/// 72 %, below a gate of 80 % (the spec's), while the nonlinear yaw model scores about 92 %. The
+/// heading loop is then designed by feedback linearisation of the yaw model: gains.toml runs
+/// `law = "feedback_linearised"` with its [feedback_linearisation.heading] table, the summary
+/// and gains.json say the structure, the method and why, and the 30° step flown on the truth
+/// is stable with at most 5 % overshoot.
+#[test]
+fn a_vehicle_with_quadratic_yaw_gets_heading_by_feedback_linearisation() {
+    let dir = tmp("fl-heading");
+    let log = record_quadratic_yaw(&dir);
+    let spec = dir.join("spec.toml");
+    std::fs::write(&spec, "[gates]\nmin_heldout_fit = 80.0\n").unwrap();
+    let out = dir.join("fit");
+    let (ok, stdout, err) = run(&[
+        "fit",
+        log.to_str().unwrap(),
+        "--spec",
+        spec.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--no-rrd",
+    ]);
+    assert!(ok, "{stdout}\n{err}");
+    assert!(
+        stdout.contains("heading: PID by feedback linearisation"),
+        "{stdout}"
+    );
+    let j: serde_json::Value = serde_json::from_str(&read(&out.join("gains.json"))).unwrap();
+    let h = j["loops"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|l| l["name"] == "heading")
+        .unwrap();
+    assert!(h["refused"].is_null(), "{h}");
+    assert_eq!(h["method"], "feedback_linearisation", "{h}");
+    assert_eq!(h["structure"], "PID", "{h}");
+    let why = h["why"].as_str().unwrap();
+    assert!(
+        why.contains("yaw model") && why.contains("heading_linear") && why.contains("< 80 %"),
+        "{why}"
+    );
+    assert_eq!(h["model"]["model"], "yaw");
+    let (g, _) = GainSet::load(&out.join("gains.toml")).unwrap();
+    assert_eq!(g.heading.law.as_str(), "feedback_linearised");
+    let law = g
+        .feedback_linearisation
+        .heading
+        .expect("the heading law's table");
+    assert!(law.th2 < 0.0 && law.th3 > 0.0, "{law:?}");
+    let m = &h["on_truth"]["metrics"];
+    let (os, settle) = (
+        m["overshoot_pct"].as_f64().unwrap(),
+        m["settling_time_s"].as_f64(),
+    );
+    eprintln!(
+        "quadratic yaw: ω {:.3} rad/s ({}), truth: overshoot {os:.1} %, rise {:.1} s, settled {settle:?} s, nISE {}",
+        h["omega"].as_f64().unwrap(),
+        h["omega_choice"]["bound_by"],
+        m["rise_time_s"].as_f64().unwrap_or(f64::NAN),
+        h["on_truth"]["normalised_ise"]
+    );
+    assert!(os <= 5.0, "overshoot {os:.1} % on the truth");
+    assert!(settle.is_some(), "the step does not settle on the truth");
+    // The same log with the default gate: the linear model passes and stays the design.
+    let out = dir.join("default");
+    let (ok, stdout, err) = run(&[
+        "fit",
+        log.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--no-rrd",
+    ]);
+    assert!(ok, "{stdout}\n{err}");
+    assert!(!stdout.contains("feedback linearisation,"), "{stdout}");
+}
+
+/// The same vehicle with a spec the linearised design cannot meet (ω = 3 rad/s, above the
+/// rudder's bandwidth): the heading loop is refused, saying why, which models it had (with
+/// their Fit) and which structure was tried; gains.toml holds no heading gains.
+#[test]
+fn a_nonlinear_only_heading_that_fails_its_checks_is_refused() {
+    let dir = tmp("fl-refused");
+    let log = record_quadratic_yaw(&dir);
+    let spec = dir.join("spec.toml");
+    std::fs::write(
+        &spec,
+        "[gates]\nmin_heldout_fit = 80.0\n[heading]\nomega = 3.0\nzeta = 1.0\n",
+    )
+    .unwrap();
+    let out = dir.join("fit");
+    let (ok, stdout, err) = run(&[
+        "fit",
+        log.to_str().unwrap(),
+        "--spec",
+        spec.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--no-rrd",
+    ]);
+    assert!(!ok, "the heading loop must be refused:\n{stdout}\n{err}");
+    let j: serde_json::Value = serde_json::from_str(&read(&out.join("gains.json"))).unwrap();
+    let h = j["loops"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|l| l["name"] == "heading")
+        .unwrap();
+    let why = h["refused"].as_str().unwrap_or_else(|| panic!("{h}"));
+    for want in [
+        "at the spec's ω = 3.0000",
+        "heading_linear (held-out Fit",
+        "yaw (held-out Fit",
+        "PID by feedback linearisation of the yaw model",
+    ] {
+        assert!(why.contains(want), "`{want}` missing from: {why}");
+    }
+    let toml = read(&out.join("gains.toml"));
+    assert!(
+        !toml.contains("[heading]") && !toml.contains("[feedback_linearisation.heading]"),
+        "{toml}"
+    );
+    assert!(stdout.contains("heading  NO GAINS"), "{stdout}");
+}
+
+/// The same vehicle recorded with seeds 1, 2 and 3 gets gains for the same loops, by the same
+/// structure and method, with each loop's ω within 25 % across the seeds (slow-heavy: its
+/// heading's step on the identified model settles in about 12/ω, where the first horizon ends;
+/// seed 3 fell to PI at α_c and 0.110 rad/s against PID at 0.145 before).
+#[test]
+fn the_same_vehicle_gets_the_same_loops_across_seeds() {
+    let dir = tmp("seeds");
+    let scenario = "slow-heavy";
+    let mut per_seed: Vec<Vec<(String, String, String, f64)>> = Vec::new();
+    for seed in ["1", "2", "3"] {
+        let log = dir.join(format!("{scenario}-{seed}.mcap"));
+        let (ok, _, err) = run(&[
+            "record",
+            "--scenario",
+            scenario,
+            "--seed",
+            seed,
+            "-o",
+            log.to_str().unwrap(),
+        ]);
+        assert!(ok, "{err}");
+        let out = dir.join(format!("{scenario}-{seed}.fit"));
+        let (ok, stdout, err) = run(&[
+            "fit",
+            log.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--no-rrd",
+        ]);
+        assert!(ok, "{scenario} seed {seed}: {stdout}\n{err}");
+        let j: serde_json::Value = serde_json::from_str(&read(&out.join("gains.json"))).unwrap();
+        per_seed.push(
+            j["loops"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|l| {
+                    let s = |k: &str| l[k].as_str().unwrap_or("").to_string();
+                    (
+                        s("name"),
+                        s("structure"),
+                        s("method"),
+                        l["omega"].as_f64().unwrap(),
+                    )
+                })
+                .collect(),
+        );
+    }
+    for (i, first) in per_seed[0].iter().enumerate() {
+        let omegas: Vec<f64> = per_seed.iter().map(|s| s[i].3).collect();
+        eprintln!("{scenario} {}: ω {omegas:.3?} rad/s", first.0);
+        for (seed, s) in per_seed.iter().enumerate() {
+            assert_eq!(
+                (&s[i].0, &s[i].1, &s[i].2),
+                (&first.0, &first.1, &first.2),
+                "seed {}",
+                seed + 1
+            );
+        }
+        let (lo, hi) = omegas
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), w| (a.min(*w), b.max(*w)));
+        assert!(
+            hi <= 1.25 * lo,
+            "{scenario} {}: ω from {lo:.4} to {hi:.4} rad/s across the seeds",
+            first.0
+        );
+    }
 }
