@@ -288,8 +288,8 @@ pub(super) fn design_depth(cx: &Ctx, base: &GainSet, omega: f64) -> Result<Candi
     })
 }
 
-/// Heading at ω by `method`: the PID of pole placement (docs/method.md §5.3; where K_d would be
-/// negative, α = α_c, K_d = 0); or the IMC PD (λ = 1/ω, the zero on the plant pole, K_d ≥ 0),
+/// Heading at ω by `method`: the PID of pole placement (docs/method.md §5.3; not realisable where
+/// K_d would be negative); or the IMC PD (λ = 1/ω, the zero on the plant pole, K_d ≥ 0),
 /// with SIMC's integral when the spec's `integral` asks for it; or by feedback linearisation of
 /// the yaw model (docs/method.md §5.9).
 pub(super) fn design_heading(
@@ -306,10 +306,10 @@ pub(super) fn design_heading(
     limits_ok(cx.plants, Loop::Heading, false)?;
     let s = &cx.spec.heading;
     let alpha_c = design::heading_alpha_c(p.t_s, omega, s.zeta);
-    let mut warnings = vec![];
+    let warnings = vec![];
     let (alpha, par, b) = match method {
         Method::PolePlacement => {
-            let (alpha, par) = heading_pole_placement(p, s, omega, alpha_c, &mut warnings)?;
+            let (alpha, par) = heading_pole_placement(p, s, omega, alpha_c)?;
             (
                 alpha,
                 par,
@@ -366,27 +366,26 @@ pub(super) fn design_heading(
     })
 }
 
-/// The seed's heading pole placement at ω, with α = α_c where K_d would be negative.
+/// The seed's heading pole placement at ω with the spec's α. Where K_d would be negative the
+/// method is not realisable at ω: taking α = α_c instead (K_d = 0, a PI) would hold only in a
+/// sliver of ω just above 1/((α_c + 2ζ)T), which moves with the identified T from one log of a
+/// vehicle to the next (a small vehicle got a PI at 0.63 rad/s on one seed and none on another);
+/// the IMC PD, whose derivative is never negative, designs the heading there instead.
 fn heading_pole_placement(
     p: &plants::HeadingPlant,
     s: &super::spec::LoopSpec,
     omega: f64,
     alpha_c: f64,
-    warnings: &mut Vec<String>,
 ) -> Result<(f64, ParallelPid), String> {
-    match design::pole_placement_pid_integrator(p.k, p.t_s, omega, s.zeta, s.alpha) {
-        Ok(r) => Ok((s.alpha, r)),
-        Err(_) if alpha_c > 0.0 => {
-            warnings.push(format!(
-                "heading: α = {:.2} would make K_d < 0 at ω = {omega:.3} rad/s: α = α_c = {alpha_c:.2} (K_d = 0)",
-                s.alpha
-            ));
-            let r = design::pole_placement_pid_integrator(p.k, p.t_s, omega, s.zeta, alpha_c)
-                .map_err(|e| e.to_string())?;
-            Ok((alpha_c, r))
-        }
-        Err(e) => Err(e.to_string()),
-    }
+    design::pole_placement_pid_integrator(p.k, p.t_s, omega, s.zeta, s.alpha)
+        .map(|r| (s.alpha, r))
+        .map_err(|e| {
+            if alpha_c > 0.0 {
+                format!("{e} (α = α_c = {alpha_c:.2} would drop the derivative: IMC keeps it)")
+            } else {
+                e.to_string()
+            }
+        })
 }
 
 /// The speed loop's margins with the PI `g` on K/(1 + sT) and the propeller.
