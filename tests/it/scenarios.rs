@@ -97,7 +97,7 @@ fn every_scenario_and_seed_gets_all_four_loops_and_their_truth_steps_meet_the_ta
 }
 
 #[test]
-fn each_loop_of_each_vehicle_keeps_its_omega_within_25_percent_across_the_seeds() {
+fn each_loop_of_each_vehicle_keeps_its_design_and_its_omega_within_25_percent_across_the_seeds() {
     let s = measured();
     let mut faults = vec![];
     for scenario in SCENARIOS {
@@ -129,6 +129,16 @@ fn each_loop_of_each_vehicle_keeps_its_omega_within_25_percent_across_the_seeds(
                     ));
                 }
                 continue;
+            }
+            let laws: Vec<String> = got
+                .iter()
+                .map(|r| format!("{} by {}", r.structure, r.method))
+                .collect();
+            if laws.iter().any(|l| *l != laws[0]) {
+                faults.push(format!(
+                    "{scenario} {lp}: not the same design on every seed: {}",
+                    laws.join(", ")
+                ));
             }
             let lo = got.iter().map(|r| r.omega).fold(f64::INFINITY, f64::min);
             let hi = got.iter().map(|r| r.omega).fold(0.0, f64::max);
