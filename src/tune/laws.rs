@@ -49,8 +49,13 @@ pub fn design_linearising(
     if accepted(Loop::Heading).is_none() && gains.heading_allocation.take().is_some() {
         notes.push("heading allocation: dropped with the heading loop".into());
     }
+    // A speed loop designed by the law keeps the law it was designed and checked with.
+    let speed_by_law = accepted(Loop::Speed)
+        .is_some_and(|l| l.method == Some(super::design::Method::FeedbackLinearisation));
     let fl = &mut gains.feedback_linearisation;
-    fl.speed = accepted(Loop::Speed).and_then(|l| speed_law(plants, l, notes));
+    if !speed_by_law {
+        fl.speed = accepted(Loop::Speed).and_then(|l| speed_law(plants, l, notes));
+    }
     fl.pitch = accepted(Loop::Pitch).and_then(|l| pitch_law(plants, spec, l, notes));
     if let (Some(h), Some(_)) = (fl.heading.as_ref(), accepted(Loop::Heading)) {
         notes.push(format!(
@@ -59,7 +64,16 @@ pub fn design_linearising(
         ));
     }
     let (has_speed, has_pitch) = (fl.speed.is_some(), fl.pitch.is_some());
-    gains.speed.law = chosen(spec.laws.speed, has_speed, Loop::Speed, notes);
+    gains.speed.law = match (speed_by_law, fl.speed.as_ref()) {
+        (true, Some(s)) => {
+            notes.push(format!(
+                "speed feedback linearisation: |n|n = (v − ({:.4})u − ({:.4})|u|u)/{:.3e}, v = {:.3}·e + {:.4}·∫e; runs (the linear speed model is unusable)",
+                s.th1, s.th2, s.th3, s.kp, s.ki
+            ));
+            Law::FeedbackLinearised
+        }
+        _ => chosen(spec.laws.speed, has_speed, Loop::Speed, notes),
+    };
     gains.pitch.law = chosen(spec.laws.pitch, has_pitch, Loop::Pitch, notes);
 }
 

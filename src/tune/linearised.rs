@@ -213,15 +213,16 @@ fn min_speed(cx: &Ctx, u0: f64) -> f64 {
         .min(u0)
 }
 
-/// Why the heading loop is designed by feedback linearisation: the linear model's failed gate
-/// and the yaw model's Fit, with the band of ω.
-pub(super) fn why_linearised(cx: &Ctx, d: &LoopDesign) -> String {
-    let linear = cx
-        .plants
-        .heading
-        .as_ref()
-        .err()
-        .map(|e| e.strip_prefix("heading: ").unwrap_or(e))
+/// Why the speed or heading loop is designed by feedback linearisation: the linear model's
+/// failed gate and the surge or yaw model's Fit, with the band of ω.
+pub(super) fn why_linearised(cx: &Ctx, lp: Loop, d: &LoopDesign) -> String {
+    let (linear, model, integrator) = match lp {
+        Loop::Speed => (cx.plants.speed.as_ref().err(), "surge", "u̇ = v"),
+        _ => (cx.plants.heading.as_ref().err(), "yaw", "ψ̈ = v"),
+    };
+    let prefix = format!("{lp}: ");
+    let linear = linear
+        .map(|e| e.strip_prefix(&prefix).unwrap_or(e))
         .unwrap_or("the spec asks for it");
     let fit = d
         .model
@@ -236,7 +237,7 @@ pub(super) fn why_linearised(cx: &Ctx, d: &LoopDesign) -> String {
         .map(|f| format!(" on ω in [{:.4}, {:.4}] rad/s", f[0], f[1]))
         .unwrap_or_default();
     format!(
-        "{} by feedback linearisation of the yaw model (held-out Fit {fit}; docs/method.md §5.9), pole placement on ψ̈ = v{band}: the linear heading model is unusable: {linear}",
+        "{} by feedback linearisation of the {model} model (held-out Fit {fit}; docs/method.md §5.9), pole placement on {integrator}{band}: the linear {lp} model is unusable: {linear}",
         d.structure.map(|s| s.as_str()).unwrap_or("?")
     )
 }

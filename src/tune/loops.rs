@@ -72,6 +72,9 @@ pub(super) fn design_speed(
     omega: f64,
     method: Method,
 ) -> Result<Candidate, String> {
+    if method == Method::FeedbackLinearisation {
+        return super::linearised_speed::design_speed_linearised(cx, base, omega);
+    }
     let (p, prop) = need(&cx.plants.speed, &cx.plants.propeller, Loop::Speed)?;
     limits_ok(cx.plants, Loop::Speed, true)?;
     let zeta = cx.spec.speed.zeta;
@@ -92,6 +95,7 @@ pub(super) fn design_speed(
                 .map_err(|e| e.to_string())?;
             (None, par, 0.0, 1.0, Structure::PI)
         }
+        // Designed above, on the surge model.
         Method::FeedbackLinearisation => return Err(not_linear(Loop::Speed)),
     };
     let mut gains = base.clone();
@@ -135,11 +139,11 @@ pub(super) fn design_speed(
 /// A loop whose linearising law is not a design method (yet): its laws are written beside the
 /// linear design (docs/method.md §5.5).
 fn not_linear(lp: Loop) -> String {
-    format!("{lp}: feedback linearisation designs the heading loop only; the {lp} law is written beside the linear design")
+    format!("{lp}: feedback linearisation designs the speed and heading loops only; the {lp} law is written beside the linear design")
 }
 
 /// The speed step: the spec's, or a quarter of the speed range the log's speed maneuvers covered.
-fn speed_step(cx: &Ctx, u0: f64) -> f64 {
+pub(super) fn speed_step(cx: &Ctx, u0: f64) -> f64 {
     cx.spec.steps.speed_m_s.value().unwrap_or_else(|| {
         let range = cx.plants_speed_range().unwrap_or(0.5 * u0);
         (0.25 * range).max(0.02)
@@ -467,11 +471,13 @@ pub fn design_at_with(
     omega: f64,
     method: Method,
 ) -> Result<GainSet, String> {
-    let yaw_law = Err("not used in a redesign".to_string());
+    let yaw_law = Err("the yaw model is not used in a redesign".to_string());
+    let surge_law = Err("the surge model is not used in a redesign".to_string());
     let cx = Ctx {
         spec,
         plants,
         yaw_law: &yaw_law,
+        surge_law: &surge_law,
     };
     let c = match lp {
         Loop::Speed => design_speed(&cx, base, omega, method),

@@ -6,6 +6,7 @@ pub mod auto;
 pub mod design;
 pub mod laws;
 pub mod linearised;
+pub mod linearised_speed;
 mod loops;
 pub mod margins;
 pub mod output;
@@ -164,12 +165,13 @@ fn step_limits(p: &Plants) -> StepLimits {
     }
 }
 
-/// What every loop's design reads: the spec, the plants, and the yaw model for the linearised
-/// heading law (or why there is none).
+/// What every loop's design reads: the spec, the plants, and the yaw and surge models for the
+/// linearised heading and speed laws (or why there are none).
 struct Ctx<'a> {
     spec: &'a Spec,
     plants: &'a Plants,
     yaw_law: &'a Result<linearised::YawLawPlant, String>,
+    surge_law: &'a Result<linearised_speed::SurgeLawPlant, String>,
 }
 
 /// The rules a design at ω must keep that need no simulation: margins, and (for depth) the
@@ -415,7 +417,7 @@ fn design_loop(
         match choose(cx, lp, fixed, gains, bandwidth, separation, by(m)) {
             Ok(mut c) => {
                 c.design.why = match m {
-                    Method::FeedbackLinearisation => linearised::why_linearised(cx, &c.design),
+                    Method::FeedbackLinearisation => linearised::why_linearised(cx, lp, &c.design),
                     _ => why_chosen(lp, m, &c.design, &tried),
                 };
                 narrow_band(lp, &mut c.design);
@@ -427,17 +429,35 @@ fn design_loop(
     Err(refusal(lp, &tried))
 }
 
-/// The methods loop `lp` tries: the spec's on its linear model; for heading, when the linear
-/// model fails its gate, feedback linearisation of the yaw model if that model passes (else
-/// both reasons).
+/// The methods loop `lp` tries: the spec's on its linear model; for speed and heading, when the
+/// linear model fails its gate, feedback linearisation of the surge or yaw model if that model
+/// passes (else both reasons).
 fn methods(cx: &Ctx, lp: Loop) -> Result<Vec<Method>, String> {
-    match (lp, &cx.plants.heading, cx.yaw_law) {
-        (Loop::Heading, Err(_), Ok(_)) => Ok(vec![Method::FeedbackLinearisation]),
-        (Loop::Heading, Err(linear), Err(yaw)) => Err(format!(
+    match lp {
+        Loop::Speed => fallback(lp, &cx.plants.speed, cx.surge_law, cx.spec.methods(lp)),
+        Loop::Heading => fallback(lp, &cx.plants.heading, cx.yaw_law, cx.spec.methods(lp)),
+        Loop::Pitch | Loop::Depth => Ok(cx.spec.methods(lp)),
+    }
+}
+
+/// The gate logic of [`methods`]: a `linear` plant that passes its gate takes the spec's methods;
+/// one that fails it takes feedback linearisation when the nonlinear model's `law` passes, and
+/// is refused with both reasons when neither does.
+fn fallback<L, N>(
+    lp: Loop,
+    linear: &Result<L, String>,
+    law: &Result<N, String>,
+    spec_methods: Vec<Method>,
+) -> Result<Vec<Method>, String> {
+    match (linear, law) {
+        (Ok(_), _) => Ok(spec_methods),
+        (Err(_), Ok(_)) => Ok(vec![Method::FeedbackLinearisation]),
+        (Err(linear), Err(nonlinear)) => Err(format!(
             "{linear}; and feedback linearisation cannot replace it: {}",
-            yaw.strip_prefix("heading: ").unwrap_or(yaw)
+            nonlinear
+                .strip_prefix(&format!("{lp}: "))
+                .unwrap_or(nonlinear)
         )),
-        _ => Ok(cx.spec.methods(lp)),
     }
 }
 
@@ -646,6 +666,9 @@ fn tried_models(models: &Models, lp: Loop, linearised: bool) -> String {
         })
         .collect();
     let structures = match lp {
+        Loop::Speed if linearised => {
+            "PI by feedback linearisation of the surge model (the linear model failed its gate)"
+        }
         Loop::Speed => "PI+feedforward by pole placement, PI by IMC",
         Loop::Pitch => "PID/PI by pole placement, PID by IMC",
         Loop::Depth => "PI by pole placement over the pitch loop",
@@ -654,9 +677,12 @@ fn tried_models(models: &Models, lp: Loop, linearised: bool) -> String {
         }
         Loop::Heading => "PID/PI by pole placement, PD by IMC",
     };
-    let how = match linearised {
-        true => "designed on the linearised yaw model and checked on the yaw model",
-        false => "each designed on the linear model only (the nonlinear model checks them)",
+    let how = match (linearised, lp) {
+        (true, Loop::Speed) => {
+            "designed on the linearised surge model and checked on the surge model"
+        }
+        (true, _) => "designed on the linearised yaw model and checked on the yaw model",
+        (false, _) => "each designed on the linear model only (the nonlinear model checks them)",
     };
     format!(
         " [models: {}; structures: {structures}, {how}]",
@@ -702,10 +728,12 @@ fn verify(
 pub fn tune(models: &Models, spec: &Spec, base: &GainSet) -> TuneResult {
     let plants = Plants::from_models(models, spec);
     let yaw_law = linearised::yaw_law_plant(models, spec, plants.speed.as_ref().ok().map(|s| s.u0));
+    let surge_law = linearised_speed::surge_law_plant(models, spec, plants.propellers);
     let cx = Ctx {
         spec,
         plants: &plants,
         yaw_law: &yaw_law,
+        surge_law: &surge_law,
     };
     let mut with_laws = base.clone();
     let mut laws = laws::design_schedule_and_allocation(&plants, spec, &mut with_laws);
@@ -718,22 +746,27 @@ pub fn tune(models: &Models, spec: &Spec, base: &GainSet) -> TuneResult {
         .and_then(|t| Params::from_toml(t, "the log's scenario").ok())
         .map(Vehicle::new);
     verify_loops(&cx, &mut loops, &gains, truth.as_ref());
-    // Without a linear heading model, the linearised law was the heading loop's one try.
-    let linearised = plants.heading.is_err();
+    // Without a linear speed or heading model, the linearised law was the loop's one try.
     for l in loops.iter_mut() {
+        let linearised = match l.name {
+            Loop::Speed => plants.speed.is_err(),
+            Loop::Heading => plants.heading.is_err(),
+            Loop::Pitch | Loop::Depth => false,
+        };
         if let Some(why) = l.refused.as_mut() {
-            why.push_str(&tried_models(
-                models,
-                l.name,
-                linearised && l.name == Loop::Heading,
-            ));
+            why.push_str(&tried_models(models, l.name, linearised));
         }
     }
     // Refused loops keep the base gains (and, for heading, its laws).
     for l in loops.iter().filter(|l| l.refused.is_some()) {
         *gains.loop_gains_mut(l.name) = *base.loop_gains(l.name);
         match l.name {
-            Loop::Speed => gains.speed_feedforward_rpm_per_m_s = base.speed_feedforward_rpm_per_m_s,
+            Loop::Speed => {
+                gains.speed_feedforward_rpm_per_m_s = base.speed_feedforward_rpm_per_m_s;
+                if l.method == Some(Method::FeedbackLinearisation) {
+                    gains.feedback_linearisation.speed = base.feedback_linearisation.speed;
+                }
+            }
             Loop::Heading => {
                 gains.feedback_linearisation.heading = base.feedback_linearisation.heading;
             }
@@ -826,5 +859,31 @@ mod tests {
                 && why.contains("pole placement fails: no ω"),
             "{why}"
         );
+    }
+
+    /// A linear speed plant that fails its gate, beside a surge law that passes, takes feedback
+    /// linearisation; both failing is refused with both reasons; a linear plant that passes
+    /// keeps the spec's methods.
+    #[test]
+    fn a_failed_linear_speed_plant_falls_back_to_the_surge_law_only_when_it_passes() {
+        let spec = vec![Method::PolePlacement, Method::Imc];
+        let linear: Result<(), String> = Err(
+            "speed: the model (speed_linear ARX IV) scores a held-out Fit of 61.0 % < 70 %".into(),
+        );
+        let law: Result<(), String> = Ok(());
+        assert_eq!(
+            fallback(Loop::Speed, &linear, &law, spec.clone()),
+            Ok(vec![Method::FeedbackLinearisation])
+        );
+        let failed: Result<(), String> =
+            Err("speed: the model (surge IV) scores a held-out Fit of 55.0 % < 70 %".into());
+        let why = fallback(Loop::Speed, &linear, &failed, spec.clone()).unwrap_err();
+        assert!(
+            why.starts_with("speed: the model (speed_linear ARX IV) scores a held-out Fit of 61.0 %")
+                && why.contains("feedback linearisation cannot replace it: the model (surge IV) scores a held-out Fit of 55.0 %"),
+            "{why}"
+        );
+        let ok: Result<(), String> = Ok(());
+        assert_eq!(fallback(Loop::Speed, &ok, &failed, spec.clone()), Ok(spec));
     }
 }

@@ -257,9 +257,13 @@ impl Plant for NonlinearPlant {
 /// ż = −u0θ + w with the linearised heave model ẇ = θ1w + θ3u0q + θ4u0²δe where it exists;
 /// Tṙ + r = Kδr, ψ̇ = r. Without a linear heading model, the yaw model the linearised heading
 /// law inverts, at u0 with v = p = D = 0 (ṙ = θ1r + θ2|r|r + θ3u0²δr): with that law the
-/// design's ψ̈ = v behind the rudder servo.
+/// design's ψ̈ = v behind the rudder servo. Without a linear speed model, likewise the surge
+/// model the linearised speed law inverts (u̇ = θ1u + θ2|u|u + θ3|n|n, θ3 as the law takes it)
+/// behind the propeller's lag: with that law the design's u̇ = v.
 pub struct LinearPlant {
     speed: Option<(f64, f64, f64)>,
+    /// θ1, θ2, θ3 of the surge model (used only without `speed`).
+    surge: Option<(f64, f64, f64)>,
     pitch: Option<(f64, f64, f64)>,
     heading: Option<(f64, f64)>,
     /// θ1, θ2 and θ3·u0² of the yaw model (used only without `heading`).
@@ -285,10 +289,18 @@ impl LinearPlant {
     pub fn new(p: &Plants, u_start: f64, depth_m: f64) -> LinearPlant {
         let sp = p.speed.as_ref().ok();
         let (u_op, n_op) = sp.map(|s| (s.u0, s.n0_rpm)).unwrap_or((u_start, 0.0));
-        let n_start = sp.map(|s| n_op + (u_start - u_op) / s.k).unwrap_or(0.0);
-        let with_prop = sp.is_some_and(|s| !s.includes_propeller);
+        let surge = surge_terms(p);
+        let n_start = match (sp, surge) {
+            (Some(s), _) => n_op + (u_start - u_op) / s.k,
+            (None, Some((t1, t2, t3))) => (-(t1 * u_start + t2 * u_start.abs() * u_start) / t3)
+                .max(0.0)
+                .sqrt(),
+            (None, None) => 0.0,
+        };
+        let with_prop = sp.map_or(surge.is_some(), |s| !s.includes_propeller);
         LinearPlant {
             speed: sp.map(|s| (s.k, s.t_s, s.u0)),
+            surge,
             pitch: p.pitch.as_ref().ok().map(|s| (s.k, s.a1, s.a2)),
             heading: p.heading.as_ref().ok().map(|s| (s.k, s.t_s)),
             yaw: p
@@ -322,6 +334,16 @@ impl LinearPlant {
             n: n_start,
         }
     }
+}
+
+/// The surge model's θ1, θ2, θ3 as the linearised speed law takes them (θ3 halved for one
+/// propeller), where there is no linear speed model and the surge model has a thrust term.
+fn surge_terms(p: &Plants) -> Option<(f64, f64, f64)> {
+    let s = p.nonlinear.surge.as_ref().filter(|_| p.speed.is_err())?;
+    let th = |n: &str| s.get(n).copied().filter(|v| v.is_finite()).unwrap_or(0.0);
+    let share = if p.propellers == Some(1) { 0.5 } else { 1.0 };
+    let t3 = th("th3") * share;
+    (t3 > 0.0).then_some((th("th1"), th("th2"), t3))
 }
 
 impl Plant for LinearPlant {
@@ -369,6 +391,9 @@ impl Plant for LinearPlant {
             }
             if let Some((k, t, _)) = self.speed {
                 self.u += h * (k * (self.n - self.n_op) - (self.u - self.u_op)) / t;
+            } else if let Some((t1, t2, t3)) = self.surge {
+                self.u +=
+                    h * (t1 * self.u + t2 * self.u.abs() * self.u + t3 * self.n.abs() * self.n);
             }
             if let Some((k, a1, a2)) = self.pitch {
                 let qd = (k * de - a1 * self.q - self.theta) / a2;

@@ -1058,3 +1058,135 @@ fn a_nonlinear_only_heading_that_fails_its_checks_is_refused() {
     );
     assert!(stdout.contains("heading  NO GAINS"), "{stdout}");
 }
+
+/// The half-scale vehicle's linear speed model (the surge model linearised at u0) scores a
+/// held-out Fit of 93.4 %, the surge model itself 97.7 %: with `min_heldout_fit = 94` the speed
+/// loop is designed by feedback linearisation of the surge model. gains.toml runs
+/// `law = "feedback_linearised"` with its [feedback_linearisation.speed] table, the summary and
+/// gains.json say the structure, the method and why, and the speed step flown on the truth is
+/// stable with at most 5 % overshoot. With the default gate the linear model stays the design.
+#[test]
+fn a_speed_model_that_fails_its_gate_gets_speed_by_feedback_linearisation_of_the_surge_model() {
+    let dir = tmp("fl-speed");
+    let log = dir.join("half-scale.mcap");
+    let (ok, _, err) = run(&[
+        "record",
+        "--scenario",
+        "half-scale",
+        "-o",
+        log.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let spec = dir.join("spec.toml");
+    std::fs::write(&spec, "[gates]\nmin_heldout_fit = 94.0\n").unwrap();
+    let out = dir.join("fit");
+    let (ok, stdout, err) = run(&[
+        "fit",
+        log.to_str().unwrap(),
+        "--spec",
+        spec.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--no-rrd",
+    ]);
+    assert!(ok, "{stdout}\n{err}");
+    assert!(
+        stdout.contains("speed: PI by feedback linearisation"),
+        "{stdout}"
+    );
+    let j: serde_json::Value = serde_json::from_str(&read(&out.join("gains.json"))).unwrap();
+    let s = j["loops"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|l| l["name"] == "speed")
+        .unwrap();
+    assert!(s["refused"].is_null(), "{s}");
+    assert_eq!(s["method"], "feedback_linearisation", "{s}");
+    assert_eq!(s["structure"], "PI", "{s}");
+    let why = s["why"].as_str().unwrap();
+    assert!(
+        why.contains("surge model") && why.contains("linear speed model") && why.contains("< 94 %"),
+        "{why}"
+    );
+    assert_eq!(s["model"]["model"], "surge");
+    let (g, _) = GainSet::load(&out.join("gains.toml")).unwrap();
+    assert_eq!(g.speed.law.as_str(), "feedback_linearised");
+    let law = g
+        .feedback_linearisation
+        .speed
+        .expect("the speed law's table");
+    assert!(law.th3 > 0.0 && law.kp > 0.0 && law.ki > 0.0, "{law:?}");
+    let m = &s["on_truth"]["metrics"];
+    let (os, settle) = (
+        m["overshoot_pct"].as_f64().unwrap(),
+        m["settling_time_s"].as_f64(),
+    );
+    eprintln!(
+        "half-scale speed by the law: ω {:.3} rad/s ({}), truth: overshoot {os:.2} %, rise {:.1} s, settled {settle:?} s, nISE {}",
+        s["omega"].as_f64().unwrap(),
+        s["omega_choice"]["bound_by"],
+        m["rise_time_s"].as_f64().unwrap_or(f64::NAN),
+        s["on_truth"]["normalised_ise"]
+    );
+    assert!(os <= 5.0, "overshoot {os:.1} % on the truth");
+    assert!(settle.is_some(), "the step does not settle on the truth");
+    // The same log with the default gate: the linear model passes and stays the design.
+    let out = dir.join("default");
+    let (ok, stdout, err) = run(&[
+        "fit",
+        log.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--no-rrd",
+    ]);
+    assert!(ok, "{stdout}\n{err}");
+    assert!(
+        stdout.contains("speed: PI+feedforward by pole placement"),
+        "{stdout}"
+    );
+}
+
+/// The same log with a gate neither speed model passes (held-out Fit 99 %): the speed loop is
+/// refused with both reasons and the models tried, and gains.toml holds no speed gains.
+#[test]
+fn a_speed_loop_whose_linear_and_surge_models_both_fail_is_refused_with_both_reasons() {
+    let dir = tmp("fl-speed-refused");
+    let log = dir.join("half-scale.mcap");
+    let (ok, _, err) = run(&[
+        "record",
+        "--scenario",
+        "half-scale",
+        "-o",
+        log.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let spec = dir.join("spec.toml");
+    std::fs::write(&spec, "[gates]\nmin_heldout_fit = 99.0\n").unwrap();
+    let out = dir.join("fit");
+    let (_, stdout, err) = run(&[
+        "fit",
+        log.to_str().unwrap(),
+        "--spec",
+        spec.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--no-rrd",
+    ]);
+    let j: serde_json::Value = serde_json::from_str(&read(&out.join("gains.json")))
+        .unwrap_or_else(|e| panic!("{e}\n{stdout}\n{err}"));
+    let s = j["loops"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|l| l["name"] == "speed")
+        .unwrap();
+    let why = s["refused"].as_str().expect("the speed loop refused");
+    assert!(
+        why.contains("speed_linear")
+            && why.contains("feedback linearisation cannot replace it")
+            && why.contains("surge IV")
+            && why.contains("surge (held-out Fit 97.7 %)"),
+        "{why}"
+    );
+}
