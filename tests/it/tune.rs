@@ -353,6 +353,12 @@ fn assert_refused(ok: bool, stdout: &str, toml: &str, loop_name: &str, why: &str
     );
 }
 
+/// A surge model below the gate: a good one would design speed by feedback linearisation
+/// instead of refusing it.
+fn fail_surge(v: &mut serde_json::Value) {
+    each_result(v, &["surge"], |r| r["fit"]["heldout_mean"] = 55.0.into())
+}
+
 #[test]
 fn every_gate_trips_through_the_binary() {
     let dir = tmp("gates");
@@ -388,7 +394,8 @@ fn every_gate_trips_through_the_binary() {
         |v| {
             each_result(v, &["speed_linear"], |r| {
                 set_param(r, "K", "std_err", 1.0.into())
-            })
+            });
+            fail_surge(v)
         },
         None,
     );
@@ -399,7 +406,8 @@ fn every_gate_trips_through_the_binary() {
         |v| {
             each_result(v, &["speed_linear"], |r| {
                 set_param(r, "tau", "std_err", serde_json::Value::Null)
-            })
+            });
+            fail_surge(v)
         },
         None,
     );
@@ -424,7 +432,8 @@ fn every_gate_trips_through_the_binary() {
         |v| {
             each_result(v, &["speed_linear"], |r| {
                 set_param(r, "K", "value", (-0.002).into())
-            })
+            });
+            fail_surge(v)
         },
         None,
     );
