@@ -1140,6 +1140,15 @@ fn a_speed_model_that_fails_its_gate_gets_speed_by_feedback_linearisation_of_the
     );
     assert!(os <= 5.0, "overshoot {os:.1} % on the truth");
     assert!(settle.is_some(), "the step does not settle on the truth");
+    // The design's reference is the surge model behind the law: the identified model and the
+    // truth follow it.
+    for on in ["on_model", "on_truth"] {
+        let nise = s[on]["normalised_ise"].as_f64().unwrap();
+        assert!(
+            nise < 0.05,
+            "{on}: nISE {nise} against the design's response"
+        );
+    }
     // The same log with the default gate: the linear model passes and stays the design.
     let out = dir.join("default");
     let (ok, stdout, err) = run(&[
