@@ -392,20 +392,17 @@ pub fn laws_line(g: &crate::control::GainSet) -> String {
             crate::control::laws::Law::Pid => "heading by the rudders".into(),
         });
     let fl = &g.feedback_linearisation;
+    // A linearising law flown is the design; one written beside a PID is there to switch to.
+    let note = |law: crate::control::laws::Law, written: bool| match (law, written) {
+        (crate::control::laws::Law::Pid, true) => " (linearised law written)",
+        _ => "",
+    };
     format!(
         "{schedule}; {heading}; speed {}{}; pitch {}{}",
         g.speed.law.as_str(),
-        if fl.speed.is_some() {
-            " (linearised law written)"
-        } else {
-            ""
-        },
+        note(g.speed.law, fl.speed.is_some()),
         g.pitch.law.as_str(),
-        if fl.pitch.is_some() {
-            " (linearised law written)"
-        } else {
-            ""
-        },
+        note(g.pitch.law, fl.pitch.is_some()),
     )
 }
 
