@@ -1,7 +1,7 @@
 //! Tuning end to end: `fit` on the shipped log, `tune` on models files good and bad, specs that
 //! ask for the impossible, staged changes, and `evaluate`.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use lolo_id::control::GainSet;
 
@@ -1068,27 +1068,31 @@ fn a_nonlinear_only_heading_that_fails_its_checks_is_refused() {
     assert!(stdout.contains("heading  NO GAINS"), "{stdout}");
 }
 
-/// The half-scale vehicle's linear speed model (the surge model linearised at u0) scores a
-/// held-out Fit of 93.4 %, the surge model itself 97.7 %: with `min_heldout_fit = 94` the speed
-/// loop is designed by feedback linearisation of the surge model. gains.toml runs
-/// `law = "feedback_linearised"` with its [feedback_linearisation.speed] table, the summary and
-/// gains.json say the structure, the method and why, and the speed step flown on the truth is
-/// stable with at most 5 % overshoot. With the default gate the linear model stays the design.
-#[test]
-fn a_speed_model_that_fails_its_gate_gets_speed_by_feedback_linearisation_of_the_surge_model() {
-    let dir = tmp("fl-speed");
-    let log = dir.join("half-scale.mcap");
-    let (ok, _, err) = run(&[
-        "record",
-        "--scenario",
-        "half-scale",
-        "-o",
-        log.to_str().unwrap(),
-    ]);
-    assert!(ok, "{err}");
-    let spec = dir.join("spec.toml");
-    std::fs::write(&spec, "[gates]\nmin_heldout_fit = 94.0\n").unwrap();
-    let out = dir.join("fit");
+/// The half-scale vehicle's autotune log, recorded once for the speed-gate tests.
+fn half_scale_log() -> (&'static Path, &'static Path) {
+    static LOG: std::sync::OnceLock<(PathBuf, PathBuf)> = std::sync::OnceLock::new();
+    let (dir, log) = LOG.get_or_init(|| {
+        let dir = tmp("fl-speed-log");
+        let log = dir.join("half-scale.mcap");
+        let (ok, _, err) = run(&[
+            "record",
+            "--scenario",
+            "half-scale",
+            "-o",
+            log.to_str().unwrap(),
+        ]);
+        assert!(ok, "{err}");
+        (dir, log)
+    });
+    (dir, log)
+}
+
+/// `fit LOG` with a spec whose only line is the Fit gate `min_heldout_fit`, %, into
+/// DIR/NAME: the output folder, whether fit succeeded, its stdout and stderr.
+fn fit_with_gate(dir: &Path, log: &Path, name: &str, gate: f64) -> (PathBuf, bool, String, String) {
+    let spec = dir.join(format!("{name}.toml"));
+    std::fs::write(&spec, format!("[gates]\nmin_heldout_fit = {gate:.1}\n")).unwrap();
+    let out = dir.join(name);
     let (ok, stdout, err) = run(&[
         "fit",
         log.to_str().unwrap(),
@@ -1098,6 +1102,19 @@ fn a_speed_model_that_fails_its_gate_gets_speed_by_feedback_linearisation_of_the
         out.to_str().unwrap(),
         "--no-rrd",
     ]);
+    (out, ok, stdout, err)
+}
+
+/// The half-scale vehicle's linear speed model (the surge model linearised at u0) scores a
+/// held-out Fit of 93.4 %, the surge model itself 97.7 %: with `min_heldout_fit = 94` the speed
+/// loop is designed by feedback linearisation of the surge model. gains.toml runs
+/// `law = "feedback_linearised"` with its [feedback_linearisation.speed] table, the summary and
+/// gains.json say the structure, the method and why, and the speed step flown on the truth is
+/// stable with at most 5 % overshoot. With the default gate the linear model stays the design.
+#[test]
+fn a_speed_model_that_fails_its_gate_gets_speed_by_feedback_linearisation_of_the_surge_model() {
+    let (dir, log) = half_scale_log();
+    let (out, ok, stdout, err) = fit_with_gate(dir, log, "fl-speed", 94.0);
     assert!(ok, "{stdout}\n{err}");
     assert!(
         stdout.contains("speed: PI by feedback linearisation"),
@@ -1169,28 +1186,8 @@ fn a_speed_model_that_fails_its_gate_gets_speed_by_feedback_linearisation_of_the
 /// refused with both reasons and the models tried, and gains.toml holds no speed gains.
 #[test]
 fn a_speed_loop_whose_linear_and_surge_models_both_fail_is_refused_with_both_reasons() {
-    let dir = tmp("fl-speed-refused");
-    let log = dir.join("half-scale.mcap");
-    let (ok, _, err) = run(&[
-        "record",
-        "--scenario",
-        "half-scale",
-        "-o",
-        log.to_str().unwrap(),
-    ]);
-    assert!(ok, "{err}");
-    let spec = dir.join("spec.toml");
-    std::fs::write(&spec, "[gates]\nmin_heldout_fit = 99.0\n").unwrap();
-    let out = dir.join("fit");
-    let (_, stdout, err) = run(&[
-        "fit",
-        log.to_str().unwrap(),
-        "--spec",
-        spec.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--no-rrd",
-    ]);
+    let (dir, log) = half_scale_log();
+    let (out, _, stdout, err) = fit_with_gate(dir, log, "fl-speed-refused", 99.0);
     let j: serde_json::Value = serde_json::from_str(&read(&out.join("gains.json")))
         .unwrap_or_else(|e| panic!("{e}\n{stdout}\n{err}"));
     let s = j["loops"]
