@@ -206,10 +206,7 @@ mod scenarios {
     fn recorded(scenario: &str) -> Recorded {
         static RUN: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
         let n = RUN.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let dir = std::env::temp_dir().join(format!(
-            "lolo-id-test-{}-scenario-{scenario}-{n}",
-            std::process::id()
-        ));
+        let dir = crate::common::tmp(&format!("scenario-{scenario}-{n}"));
         let opts = RecordOptions {
             output: dir.join("run.mcap"),
             scenario: scenario.into(),

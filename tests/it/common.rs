@@ -5,16 +5,55 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use std::sync::OnceLock;
 
 pub fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_lolo-id"))
 }
 
+/// A fresh folder `name` in this test run's own folder.
 pub fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("lolo-id-test-{}-{name}", std::process::id()));
+    let d = run_dir().join(name);
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
+}
+
+const RUN_PREFIX: &str = "lolo-id-test-";
+
+/// This test run's folder, `lolo-id-test-PID` in the system's temporary folder. A test binary
+/// has no exit hook, so the first call removes the folders of runs no longer alive instead: a
+/// suite that left its 1–2 GB behind on every run would fill a shared disk.
+pub fn run_dir() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        remove_dead_runs();
+        let d = std::env::temp_dir().join(format!("{RUN_PREFIX}{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    })
+}
+
+/// Removes `lolo-id-test-PID…` folders whose process has ended (Linux's /proc tells; elsewhere
+/// nothing is removed).
+fn remove_dead_runs() {
+    let proc = Path::new("/proc");
+    if !proc.join("self").exists() {
+        return;
+    }
+    let Ok(entries) = std::fs::read_dir(std::env::temp_dir()) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let Some(rest) = name.strip_prefix(RUN_PREFIX) else {
+            continue;
+        };
+        let pid = rest.split('-').next().unwrap_or("");
+        if pid.parse::<u32>().is_ok() && !proc.join(pid).exists() {
+            let _ = std::fs::remove_dir_all(entry.path());
+        }
+    }
 }
 
 /// Runs the binary: (success, stdout, stderr).

@@ -25,9 +25,7 @@ fn example_log() -> PathBuf {
 }
 
 fn tmp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("lolo-id-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    crate::common::tmp(name)
 }
 
 /// Runs `f` on its own thread; fails if it panics or takes longer than `limit`.
