@@ -1,0 +1,213 @@
+//! The words of a design: why each loop got its structure and method, a narrow feasible band
+//! said with its numbers, and a refusal naming every method tried, and the models and
+//! structures it had to work with.
+
+use super::design::Method;
+use super::LoopDesign;
+use crate::base::Loop;
+use crate::ident::models::Models;
+
+/// A loop's error without its leading "loop: ", and of a search that found no ω only the
+/// reason at the fastest ω tried (the one at the slowest says the same of another ω).
+pub(super) fn bare(lp: Loop, e: &str) -> String {
+    let p = format!("{lp}: ");
+    let e = e.strip_prefix(&p).unwrap_or(e);
+    let e = match (e.starts_with("no ω between"), e.find("; at ")) {
+        (true, Some(i)) => &e[..i],
+        _ => e,
+    };
+    e.replace(&p, "")
+}
+
+/// Why `m` designed the loop: the rule that chose it and, for IMC, what pole placement lacked.
+pub(super) fn why_chosen(
+    lp: Loop,
+    m: Method,
+    d: &LoopDesign,
+    tried: &[(Method, String)],
+) -> String {
+    let band = d
+        .omega_choice
+        .as_ref()
+        .and_then(|c| c.feasible)
+        .map(|f| format!(" on ω in [{:.4}, {:.4}] rad/s", f[0], f[1]))
+        .unwrap_or_default();
+    let structure = d.structure.map(|s| s.as_str()).unwrap_or("?");
+    let failed: Vec<String> = tried
+        .iter()
+        .map(|(t, e)| format!("{} fails: {}", t.as_str(), bare(lp, e)))
+        .collect();
+    match m {
+        Method::PolePlacement if lp == Loop::Depth => format!(
+            "{structure} by pole placement (docs/method.md §5.4, cascade over pitch): realisable{band}"
+        ),
+        Method::PolePlacement => format!(
+            "{structure} by pole placement (Andersson (2019) eq. 2.52, docs/method.md §5): gains of the right sign{band}"
+        ),
+        Method::Imc if failed.is_empty() => format!(
+            "{structure} by IMC (λ = 1/ω = {:.3} s): the spec asks for IMC",
+            1.0 / d.omega
+        ),
+        Method::Imc => format!(
+            "{structure} by IMC (λ = 1/ω = {:.3} s, the plant's pole kept): {}",
+            1.0 / d.omega,
+            failed.join("; ")
+        ),
+        // With the linear model's reason: linearised::why_linearised.
+        Method::FeedbackLinearisation => {
+            format!("{structure} by feedback linearisation (docs/method.md §5.9){band}")
+        }
+    }
+}
+
+/// A feasible ω band narrower than a factor 1.5 is said with its numbers: another recording of
+/// the same vehicle may find none, and the design's ω may move within it.
+pub(super) fn narrow_band(lp: Loop, d: &mut LoopDesign) {
+    if let Some([lo, hi]) = d.omega_choice.as_ref().and_then(|c| c.feasible) {
+        if hi < 1.5 * lo {
+            d.warnings.push(format!(
+                "{lp}: the rules hold only for ω in [{lo:.4}, {hi:.4}] rad/s (a factor {:.2}): a narrow band; another recording may move ω within it or find none",
+                hi / lo
+            ));
+        }
+    }
+}
+
+/// The refusal of a loop no method could design: each method tried and why it failed.
+pub(super) fn refusal(lp: Loop, tried: &[(Method, String)]) -> String {
+    match tried {
+        [(_, e)] => e.clone(),
+        [(_, e), rest @ ..] if rest.iter().all(|(_, r)| r == e) => e.clone(),
+        _ => format!(
+            "{lp}: tried {}",
+            tried
+                .iter()
+                .map(|(m, e)| format!("{}: {}", m.as_str(), bare(lp, e)))
+                .collect::<Vec<_>>()
+                .join("; ")
+        ),
+    }
+}
+
+/// What a refused loop's design had to work with: its linear and nonlinear models with their
+/// held-out Fit (or why there is none), and the structures a linear model would have given.
+pub(super) fn tried_models(models: &Models, lp: Loop, linearised: bool) -> String {
+    let names: &[&str] = match lp {
+        Loop::Speed => &["speed_linear", "surge"],
+        Loop::Pitch | Loop::Depth => &["pitch_linear", "pitch"],
+        Loop::Heading => &["heading_linear", "yaw"],
+    };
+    let each: Vec<String> = names
+        .iter()
+        .map(|n| match models.get(n) {
+            None => format!("{n} (absent)"),
+            Some(m) if m.error.is_some() => format!("{n} (not estimated)"),
+            Some(m) => match m.chosen_result().and_then(|r| r.fit.heldout_mean) {
+                Some(f) => format!("{n} (held-out Fit {f:.1} %)"),
+                None => format!("{n} (no held-out Fit)"),
+            },
+        })
+        .collect();
+    let structures = match lp {
+        Loop::Speed if linearised => {
+            "PI by feedback linearisation of the surge model (the linear model failed its gate)"
+        }
+        Loop::Speed => "PI+feedforward by pole placement, PI by IMC",
+        Loop::Pitch => "PID/PI by pole placement, PID by IMC",
+        Loop::Depth => "PI by pole placement over the pitch loop",
+        Loop::Heading if linearised => {
+            "PID by feedback linearisation of the yaw model (the linear model failed its gate)"
+        }
+        Loop::Heading => "PID/PI by pole placement, PD by IMC",
+    };
+    let how = match (linearised, lp) {
+        (true, Loop::Speed) => {
+            "designed on the linearised surge model and checked on the surge model"
+        }
+        (true, _) => "designed on the linearised yaw model and checked on the yaw model",
+        (false, _) => "each designed on the linear model only (the nonlinear model checks them)",
+    };
+    format!(
+        " [models: {}; structures: {structures}, {how}]",
+        each.join(", ")
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tune::auto::{OmegaChoice, OmegaHow};
+    use crate::tune::design::Structure;
+
+    fn with_band(lo: f64, hi: f64) -> LoopDesign {
+        LoopDesign {
+            omega: hi,
+            omega_choice: Some(OmegaChoice {
+                how: OmegaHow::Auto,
+                omega: hi,
+                bound_by: "actuator room".into(),
+                feasible: Some([lo, hi]),
+            }),
+            ..LoopDesign::blank(Loop::Heading)
+        }
+    }
+
+    #[test]
+    fn a_narrow_feasible_band_is_said_with_its_numbers() {
+        let mut d = with_band(1.49, 2.0);
+        narrow_band(Loop::Heading, &mut d);
+        assert_eq!(d.warnings.len(), 1, "{:?}", d.warnings);
+        assert!(
+            d.warnings[0].contains("[1.4900, 2.0000]") && d.warnings[0].contains("1.34"),
+            "{}",
+            d.warnings[0]
+        );
+        let mut d = with_band(0.1, 2.0);
+        narrow_band(Loop::Heading, &mut d);
+        assert!(d.warnings.is_empty(), "{:?}", d.warnings);
+    }
+
+    #[test]
+    fn refusals_name_each_method_once_and_why_names_what_pole_placement_lacked() {
+        let pp = "heading: no ω between 0.0025 and 2.5 rad/s keeps the rules: at 2.5 rad/s: heading: K_d < 0; at 0.0025 rad/s: heading: K_d < 0".to_string();
+        let imc = "heading: at the spec's ω = 4.0000 rad/s: phase margin 10° < 45°".to_string();
+        let r = refusal(
+            Loop::Heading,
+            &[
+                (Method::PolePlacement, pp.clone()),
+                (Method::Imc, imc.clone()),
+            ],
+        );
+        assert!(
+            r.starts_with("heading: tried pole placement: no ω between"),
+            "{r}"
+        );
+        assert!(
+            r.contains("; IMC: at the spec's ω = 4.0000") && !r.contains("at 0.0025"),
+            "{r}"
+        );
+        // The same reason from every method (no plant): said once.
+        let same = "heading: no model".to_string();
+        let r = refusal(
+            Loop::Heading,
+            &[
+                (Method::PolePlacement, same.clone()),
+                (Method::Imc, same.clone()),
+            ],
+        );
+        assert_eq!(r, same);
+        let mut d = with_band(0.01, 0.3);
+        d.structure = Some(Structure::PD);
+        let why = why_chosen(
+            Loop::Heading,
+            Method::Imc,
+            &d,
+            &[(Method::PolePlacement, pp)],
+        );
+        assert!(
+            why.starts_with("PD by IMC (λ = 1/ω = 3.333 s")
+                && why.contains("pole placement fails: no ω"),
+            "{why}"
+        );
+    }
+}
