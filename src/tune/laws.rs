@@ -50,13 +50,17 @@ pub fn design_linearising(
         notes.push("heading allocation: dropped with the heading loop".into());
     }
     // A speed loop designed by the law keeps the law it was designed and checked with.
-    let speed_by_law = accepted(Loop::Speed)
-        .is_some_and(|l| l.method == Some(super::design::Method::FeedbackLinearisation));
+    let by_law = |lp: Loop| {
+        accepted(lp).is_some_and(|l| l.method == Some(super::design::Method::FeedbackLinearisation))
+    };
+    let (speed_by_law, pitch_by_law) = (by_law(Loop::Speed), by_law(Loop::Pitch));
     let fl = &mut gains.feedback_linearisation;
     if !speed_by_law {
         fl.speed = accepted(Loop::Speed).and_then(|l| speed_law(plants, l, notes));
     }
-    fl.pitch = accepted(Loop::Pitch).and_then(|l| pitch_law(plants, spec, l, notes));
+    if !pitch_by_law {
+        fl.pitch = accepted(Loop::Pitch).and_then(|l| pitch_law(plants, spec, l, notes));
+    }
     if let (Some(h), Some(_)) = (fl.heading.as_ref(), accepted(Loop::Heading)) {
         notes.push(format!(
             "heading feedback linearisation: δr = (v − θ1r − θ2|r|r − θ4D − θ_uv·uv − θ_pq·pq)/(θ3u²), θ3 = {:.4}, u ≥ {:.2} m/s; v gains {:.3}, {:.4}, {:.3}; runs (the linear heading model is unusable), rudders only",
@@ -74,7 +78,16 @@ pub fn design_linearising(
         }
         _ => chosen(spec.laws.speed, has_speed, Loop::Speed, notes),
     };
-    gains.pitch.law = chosen(spec.laws.pitch, has_pitch, Loop::Pitch, notes);
+    gains.pitch.law = match (pitch_by_law, fl.pitch.as_ref()) {
+        (true, Some(p)) => {
+            notes.push(format!(
+                "pitch feedback linearisation: δe = (v − θ1q − θ2|q|q − θ3 sinθ − θ5)/(θ4 u²), θ4 = {:.4}, u ≥ {:.2} m/s; v gains {:.3}, {:.4}, {:.3}; runs (the linear pitch model is unusable)",
+                p.th4, p.min_speed_m_s, p.kp, p.ki, p.kd
+            ));
+            Law::FeedbackLinearised
+        }
+        _ => chosen(spec.laws.pitch, has_pitch, Loop::Pitch, notes),
+    };
 }
 
 fn param(m: &Option<Named>, name: &str) -> Option<f64> {

@@ -199,7 +199,7 @@ fn terms_note(p: &YawLawPlant) -> String {
 
 /// The speed below which the law's division by u² is guarded: the spec's, else the log's
 /// lowest speed, else half the design speed, m/s.
-fn min_speed(cx: &Ctx, u0: f64) -> f64 {
+pub(super) fn min_speed(cx: &Ctx, u0: f64) -> f64 {
     cx.spec
         .laws
         .min_speed_m_s
@@ -213,12 +213,13 @@ fn min_speed(cx: &Ctx, u0: f64) -> f64 {
         .min(u0)
 }
 
-/// Why the speed or heading loop is designed by feedback linearisation: the linear model's
-/// failed gate and the surge or yaw model's Fit, with the band of ω.
+/// Why the speed, pitch or heading loop is designed by feedback linearisation: the linear
+/// model's failed gate and the surge, pitch or yaw model's Fit, with the band of ω.
 pub(super) fn why_linearised(cx: &Ctx, lp: Loop, d: &LoopDesign) -> String {
     let (linear, model, integrator) = match lp {
         Loop::Speed => (cx.plants.speed.as_ref().err(), "surge", "u̇ = v"),
-        _ => (cx.plants.heading.as_ref().err(), "yaw", "ψ̈ = v"),
+        Loop::Pitch | Loop::Depth => (cx.plants.pitch.as_ref().err(), "pitch", "θ̈ = v"),
+        Loop::Heading => (cx.plants.heading.as_ref().err(), "yaw", "ψ̈ = v"),
     };
     let prefix = format!("{lp}: ");
     let linear = linear

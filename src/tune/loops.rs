@@ -8,6 +8,7 @@ use super::plants::{self, ActuatorModel, Plants};
 use super::spec::Spec;
 use super::{Ctx, LoopDesign};
 use crate::base::Loop;
+use crate::control::laws::Law;
 use crate::control::{GainSet, PidGains};
 use crate::sim::steps::StepTest;
 
@@ -136,10 +137,10 @@ pub(super) fn design_speed(
     })
 }
 
-/// A loop whose linearising law is not a design method (yet): its laws are written beside the
-/// linear design (docs/method.md §5.5).
+/// The linear design's answer to a method it does not take (each loop's linearising law is
+/// designed on its nonlinear model, before the linear plant is read).
 fn not_linear(lp: Loop) -> String {
-    format!("{lp}: feedback linearisation designs the speed and heading loops only; the {lp} law is written beside the linear design")
+    format!("{lp}: feedback linearisation is designed on the nonlinear model, not the linear one")
 }
 
 /// The speed step: the spec's, or a quarter of the speed range the log's speed maneuvers covered.
@@ -161,7 +162,7 @@ impl Ctx<'_> {
 
 /// The pitch step: the spec's, or half the depth loop's θ_ref limit but at most 40 % of the
 /// pitch the elevator holds at its limit (|K|·δ_max), rad.
-fn pitch_step(cx: &Ctx, k: f64) -> f64 {
+pub(super) fn pitch_step(cx: &Ctx, k: f64) -> f64 {
     match cx.spec.steps.pitch_deg.value() {
         Some(d) => d.to_radians(),
         None => (0.5 * cx.spec.depth.theta_ref_limit_deg.to_radians())
@@ -177,6 +178,9 @@ pub(super) fn design_pitch(
     omega: f64,
     method: Method,
 ) -> Result<Candidate, String> {
+    if method == Method::FeedbackLinearisation {
+        return super::linearised_pitch::design_pitch_linearised(cx, base, omega);
+    }
     let (p, fin) = need(&cx.plants.pitch, &cx.plants.elevator, Loop::Pitch)?;
     limits_ok(cx.plants, Loop::Pitch, false)?;
     let s = &cx.spec.pitch;
@@ -196,6 +200,7 @@ pub(super) fn design_pitch(
             // The reference path's zero on the new pole −1/λ: Y/R = 1/(a2 s² + a1 s + 1).
             (f64::NAN, None, par, lambda / p.a1)
         }
+        // Designed above, on the pitch model.
         Method::FeedbackLinearisation => return Err(not_linear(Loop::Pitch)),
     };
     let mut gains = base.clone();
@@ -256,9 +261,15 @@ fn pitch_pole_placement(
     }
 }
 
-/// Depth outer PI (docs/method.md §5.4) over the designed pitch loop at ω_z.
+/// Depth outer PI (docs/method.md §5.4) over the designed pitch loop at ω_z: on the linear pitch
+/// plant, or, where the pitch loop is the linearising law's, on the pitch model linearised at rest.
 pub(super) fn design_depth(cx: &Ctx, base: &GainSet, omega: f64) -> Result<Candidate, String> {
-    let (p, fin) = need(&cx.plants.pitch, &cx.plants.elevator, Loop::Depth)?;
+    let by_law = match (&cx.plants.pitch, cx.pitch_law) {
+        (Err(_), Ok(l)) if base.pitch.law == Law::FeedbackLinearised => Some(Ok(l.linearised())),
+        _ => None,
+    };
+    let pitch = by_law.as_ref().unwrap_or(&cx.plants.pitch);
+    let (p, fin) = need(pitch, &cx.plants.elevator, Loop::Depth)?;
     let s = &cx.spec.depth;
     let par = design::depth_outer_pi(p.u0, omega, s.zeta).map_err(|e| e.to_string())?;
     let b = design::setpoint_weight_pi(par.kp, par.ki, 0.0, omega);
@@ -408,7 +419,7 @@ fn speed_margins(p: &plants::SpeedPlant, prop: &ActuatorModel, g: &PidGains) -> 
 }
 
 /// The pitch loop's margins with the PID `g` on K/(1 + a1 s + a2 s²) and the elevator.
-fn pitch_margins(p: &plants::PitchPlant, fin: &ActuatorModel, g: &PidGains) -> Margins {
+pub(super) fn pitch_margins(p: &plants::PitchPlant, fin: &ActuatorModel, g: &PidGains) -> Margins {
     margins(|s| {
         pid(s, g.kp, g.ki, g.kd, 0.0)
             * (C::new(p.k, 0.0) / (s * s * p.a2 + s * p.a1 + 1.0))
@@ -473,10 +484,12 @@ pub fn design_at_with(
 ) -> Result<GainSet, String> {
     let yaw_law = Err("the yaw model is not used in a redesign".to_string());
     let surge_law = Err("the surge model is not used in a redesign".to_string());
+    let pitch_law = Err("the pitch model is not used in a redesign".to_string());
     let cx = Ctx {
         spec,
         plants,
         yaw_law: &yaw_law,
+        pitch_law: &pitch_law,
         surge_law: &surge_law,
     };
     let c = match lp {

@@ -6,6 +6,7 @@ pub mod auto;
 pub mod design;
 pub mod laws;
 pub mod linearised;
+pub mod linearised_pitch;
 pub mod linearised_speed;
 mod loops;
 pub mod margins;
@@ -30,7 +31,7 @@ use margins::Margins;
 use plants::{ActuatorModel, Plants};
 use plants_sim::{LinearPlant, NonlinearPlant};
 use spec::Spec;
-use why::{narrow_band, refusal, tried_models, why_chosen};
+use why::{narrow_band, refusal, tried_models, why_chosen, Tried};
 
 /// A step response scored against the design's reference response.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -173,6 +174,7 @@ struct Ctx<'a> {
     spec: &'a Spec,
     plants: &'a Plants,
     yaw_law: &'a Result<linearised::YawLawPlant, String>,
+    pitch_law: &'a Result<linearised_pitch::PitchLawPlant, String>,
     surge_law: &'a Result<linearised_speed::SurgeLawPlant, String>,
 }
 
@@ -431,14 +433,15 @@ fn design_loop(
     Err(refusal(lp, &tried))
 }
 
-/// The methods loop `lp` tries: the spec's on its linear model; for speed and heading, when the
-/// linear model fails its gate, feedback linearisation of the surge or yaw model if that model
-/// passes (else both reasons).
+/// The methods loop `lp` tries: the spec's on its linear model; for speed, pitch and heading,
+/// when the linear model fails its gate, feedback linearisation of the surge, pitch or yaw model
+/// if that model passes (else both reasons).
 fn methods(cx: &Ctx, lp: Loop) -> Result<Vec<Method>, String> {
     match lp {
         Loop::Speed => fallback(lp, &cx.plants.speed, cx.surge_law, cx.spec.methods(lp)),
+        Loop::Pitch => fallback(lp, &cx.plants.pitch, cx.pitch_law, cx.spec.methods(lp)),
         Loop::Heading => fallback(lp, &cx.plants.heading, cx.yaw_law, cx.spec.methods(lp)),
-        Loop::Pitch | Loop::Depth => Ok(cx.spec.methods(lp)),
+        Loop::Depth => Ok(cx.spec.methods(lp)),
     }
 }
 
@@ -610,10 +613,13 @@ pub fn tune(models: &Models, spec: &Spec, base: &GainSet) -> TuneResult {
     let plants = Plants::from_models(models, spec);
     let yaw_law = linearised::yaw_law_plant(models, spec, plants.speed.as_ref().ok().map(|s| s.u0));
     let surge_law = linearised_speed::surge_law_plant(models, spec, plants.propellers);
+    let pitch_law =
+        linearised_pitch::pitch_law_plant(models, spec, plants.speed.as_ref().ok().map(|s| s.u0));
     let cx = Ctx {
         spec,
         plants: &plants,
         yaw_law: &yaw_law,
+        pitch_law: &pitch_law,
         surge_law: &surge_law,
     };
     let mut with_laws = base.clone();
@@ -627,15 +633,20 @@ pub fn tune(models: &Models, spec: &Spec, base: &GainSet) -> TuneResult {
         .and_then(|t| Params::from_toml(t, "the log's scenario").ok())
         .map(Vehicle::new);
     verify_loops(&cx, &mut loops, &gains, truth.as_ref());
-    // Without a linear speed or heading model, the linearised law was the loop's one try.
+    // A refusal names the models the loop had and what it tried on them.
+    let pitch_refused = loops
+        .iter()
+        .any(|l| l.name == Loop::Pitch && l.refused.is_some());
     for l in loops.iter_mut() {
-        let linearised = match l.name {
-            Loop::Speed => plants.speed.is_err(),
-            Loop::Heading => plants.heading.is_err(),
-            Loop::Pitch | Loop::Depth => false,
+        let tried = match l.name {
+            Loop::Speed => Tried::of(&plants.speed, &surge_law),
+            Loop::Pitch => Tried::of(&plants.pitch, &pitch_law),
+            Loop::Depth if pitch_refused => Tried::Nothing,
+            Loop::Depth => Tried::of(&plants.pitch, &pitch_law),
+            Loop::Heading => Tried::of(&plants.heading, &yaw_law),
         };
         if let Some(why) = l.refused.as_mut() {
-            why.push_str(&tried_models(models, l.name, linearised));
+            why.push_str(&tried_models(models, l.name, tried));
         }
     }
     // Refused loops keep the base gains (and, for heading, its laws).
@@ -648,10 +659,13 @@ pub fn tune(models: &Models, spec: &Spec, base: &GainSet) -> TuneResult {
                     gains.feedback_linearisation.speed = base.feedback_linearisation.speed;
                 }
             }
+            Loop::Pitch => {
+                gains.feedback_linearisation.pitch = base.feedback_linearisation.pitch;
+            }
             Loop::Heading => {
                 gains.feedback_linearisation.heading = base.feedback_linearisation.heading;
             }
-            _ => {}
+            Loop::Depth => {}
         }
     }
     let schedule = schedule(&cx, &loops);

@@ -51,7 +51,10 @@ pub fn ros2_params(g: &GainSet, loops: &[Loop], title: &str) -> String {
         match name {
             Loop::Speed => params_of(&mut out, "feedback_linearisation", &fl.speed),
             Loop::Pitch => params_of(&mut out, "feedback_linearisation", &fl.pitch),
-            Loop::Heading => params_of(&mut out, "allocation", &g.heading_allocation),
+            Loop::Heading => {
+                params_of(&mut out, "feedback_linearisation", &fl.heading);
+                params_of(&mut out, "allocation", &g.heading_allocation);
+            }
             Loop::Depth => {}
         }
         if name != Loop::Speed {
@@ -283,4 +286,91 @@ pub fn write_gains(
         }
     }
     Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::laws::{HeadingLinearising, Law, PitchLinearising, SpeedLinearising};
+
+    /// The keys of the node `node`'s section of a ROS 2 parameter file.
+    fn section_keys(yaml: &str, node: &str) -> Vec<String> {
+        let start = yaml
+            .find(&format!("{node}:\n"))
+            .expect("the node's section");
+        yaml[start..]
+            .lines()
+            .skip(2)
+            .take_while(|l| l.starts_with("    "))
+            .filter_map(|l| l.trim().split(':').next().map(str::to_string))
+            .collect()
+    }
+
+    /// Every linearising law's table reaches the node that runs it: each of its fields, as
+    /// toml serialises the law, is a `feedback_linearisation.<field>` parameter of the speed,
+    /// pitch and heading nodes (a controller told `law: "feedback_linearised"` needs them all).
+    #[test]
+    fn every_linearising_law_is_written_to_its_nodes_parameters() {
+        let mut g = GainSet::nominal();
+        let fl = &mut g.feedback_linearisation;
+        fl.speed = Some(SpeedLinearising {
+            th1: -0.03,
+            th2: -0.18,
+            th3: 8e-7,
+            kp: 1.0,
+            ki: 0.25,
+            setpoint_weight: 0.0,
+        });
+        fl.pitch = Some(PitchLinearising {
+            th1: -0.6,
+            th2: -1.4,
+            th3: -0.18,
+            th4: -0.12,
+            th5: 0.0,
+            min_speed_m_s: 0.7,
+            kp: 1.1,
+            ki: 0.23,
+            kd: 1.8,
+            setpoint_weight: 0.33,
+        });
+        fl.heading = Some(HeadingLinearising {
+            th1: -0.04,
+            th2: -6.0,
+            th3: -0.12,
+            th4: 0.0,
+            th_uv: 0.03,
+            th_pq: 0.0,
+            min_speed_m_s: 0.7,
+            kp: 0.27,
+            ki: 0.027,
+            kd: 0.9,
+            setpoint_weight: 0.33,
+        });
+        for l in [&mut g.speed, &mut g.pitch, &mut g.heading] {
+            l.law = Law::FeedbackLinearised;
+        }
+        let yaml = ros2_params(&g, &GainSet::LOOPS, "test");
+        let tables = [
+            ("speed", toml::Value::try_from(fl_of(&g).0).unwrap()),
+            ("pitch", toml::Value::try_from(fl_of(&g).1).unwrap()),
+            ("heading", toml::Value::try_from(fl_of(&g).2).unwrap()),
+        ];
+        for (lp, table) in tables {
+            let node = ROS_NODES
+                .iter()
+                .find(|(l, _)| l.as_str() == lp)
+                .map(|(_, n)| *n)
+                .unwrap();
+            let keys = section_keys(&yaml, node);
+            for field in table.as_table().unwrap().keys() {
+                let want = format!("feedback_linearisation.{field}");
+                assert!(keys.contains(&want), "{node} lacks {want}:\n{yaml}");
+            }
+        }
+    }
+
+    fn fl_of(g: &GainSet) -> (SpeedLinearising, PitchLinearising, HeadingLinearising) {
+        let fl = &g.feedback_linearisation;
+        (fl.speed.unwrap(), fl.pitch.unwrap(), fl.heading.unwrap())
+    }
 }

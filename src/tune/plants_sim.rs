@@ -257,7 +257,9 @@ impl Plant for NonlinearPlant {
 /// ż = −u0θ + w with the linearised heave model ẇ = θ1w + θ3u0q + θ4u0²δe where it exists;
 /// Tṙ + r = Kδr, ψ̇ = r. Without a linear heading model, the yaw model the linearised heading
 /// law inverts, at u0 with v = p = D = 0 (ṙ = θ1r + θ2|r|r + θ3u0²δr): with that law the
-/// design's ψ̈ = v behind the rudder servo. Without a linear speed model, likewise the surge
+/// design's ψ̈ = v behind the rudder servo. Without a linear pitch model, likewise the pitch
+/// model the linearised pitch law inverts, at u0 (q̇ = θ1q + θ2|q|q + θ3 sin θ + θ4u0²δe + θ5,
+/// from its trim θ0 = asin(−θ5/θ3)). Without a linear speed model, likewise the surge
 /// model the linearised speed law inverts (u̇ = θ1u + θ2|u|u + θ3|n|n, θ3 as the law takes it)
 /// behind the propeller's lag: with that law the design's u̇ = v.
 pub struct LinearPlant {
@@ -265,6 +267,8 @@ pub struct LinearPlant {
     /// θ1, θ2, θ3 of the surge model (used only without `speed`).
     surge: Option<(f64, f64, f64)>,
     pitch: Option<(f64, f64, f64)>,
+    /// θ1, θ2, θ3, θ4·u0² and θ5 of the pitch model (used only without `pitch`).
+    pitch_law: Option<[f64; 5]>,
     heading: Option<(f64, f64)>,
     /// θ1, θ2 and θ3·u0² of the yaw model (used only without `heading`).
     yaw: Option<(f64, f64, f64)>,
@@ -298,10 +302,15 @@ impl LinearPlant {
             (None, None) => 0.0,
         };
         let with_prop = sp.map_or(surge.is_some(), |s| !s.includes_propeller);
+        let pitch_law = pitch_terms(p, u_start);
+        let theta0 = pitch_law
+            .map(|[_, _, t3, _, t5]| (-t5 / t3).clamp(-0.5, 0.5).asin())
+            .unwrap_or(0.0);
         LinearPlant {
             speed: sp.map(|s| (s.k, s.t_s, s.u0)),
             surge,
             pitch: p.pitch.as_ref().ok().map(|s| (s.k, s.a1, s.a2)),
+            pitch_law,
             heading: p.heading.as_ref().ok().map(|s| (s.k, s.t_s)),
             yaw: p
                 .nonlinear
@@ -327,7 +336,7 @@ impl LinearPlant {
             u: u_start,
             w: 0.0,
             q: 0.0,
-            theta: 0.0,
+            theta: theta0,
             z: depth_m,
             r: 0.0,
             psi: 0.0,
@@ -344,6 +353,15 @@ fn surge_terms(p: &Plants) -> Option<(f64, f64, f64)> {
     let share = if p.propellers == Some(1) { 0.5 } else { 1.0 };
     let t3 = th("th3") * share;
     (t3 > 0.0).then_some((th("th1"), th("th2"), t3))
+}
+
+/// The pitch model's θ1, θ2, θ3, θ4·u0², θ5 as the linearised pitch law takes them, where there
+/// is no linear pitch model and the pitch model has a restoring and an elevator term.
+fn pitch_terms(p: &Plants, u0: f64) -> Option<[f64; 5]> {
+    let m = p.nonlinear.pitch.as_ref().filter(|_| p.pitch.is_err())?;
+    let th = |n: &str| m.get(n).copied().filter(|v| v.is_finite()).unwrap_or(0.0);
+    let (t3, t4) = (th("th3"), th("th4"));
+    (t3 < 0.0 && t4 != 0.0).then_some([th("th1"), th("th2"), t3, t4 * u0 * u0, th("th5")])
 }
 
 impl Plant for LinearPlant {
@@ -395,8 +413,15 @@ impl Plant for LinearPlant {
                 self.u +=
                     h * (t1 * self.u + t2 * self.u.abs() * self.u + t3 * self.n.abs() * self.n);
             }
-            if let Some((k, a1, a2)) = self.pitch {
-                let qd = (k * de - a1 * self.q - self.theta) / a2;
+            let qd = match (self.pitch, self.pitch_law) {
+                (Some((k, a1, a2)), _) => Some((k * de - a1 * self.q - self.theta) / a2),
+                (None, Some([t1, t2, t3, b, t5])) => {
+                    let q = self.q;
+                    Some(t1 * q + t2 * q.abs() * q + t3 * self.theta.sin() + b * de + t5)
+                }
+                (None, None) => None,
+            };
+            if let Some(qd) = qd {
                 if let Some(p) = &self.heave {
                     self.w += h
                         * (th(p, "th1") * self.w

@@ -89,9 +89,31 @@ pub(super) fn refusal(lp: Loop, tried: &[(Method, String)]) -> String {
     }
 }
 
+/// What a loop's design could try: the spec's methods on its linear model; the linearising law
+/// on its nonlinear model (the linear one failed its gate; for depth, the cascade over the pitch
+/// loop the law closes); or nothing (neither model passed; for depth, no pitch loop).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum Tried {
+    Linear,
+    Law,
+    Nothing,
+}
+
+impl Tried {
+    /// From the loop's linear plant and its law's plant (each usable, or why not).
+    pub(super) fn of<L, N>(linear: &Result<L, String>, law: &Result<N, String>) -> Tried {
+        match (linear.is_ok(), law.is_ok()) {
+            (true, _) => Tried::Linear,
+            (false, true) => Tried::Law,
+            (false, false) => Tried::Nothing,
+        }
+    }
+}
+
 /// What a refused loop's design had to work with: its linear and nonlinear models with their
-/// held-out Fit (or why there is none), and the structures a linear model would have given.
-pub(super) fn tried_models(models: &Models, lp: Loop, linearised: bool) -> String {
+/// held-out Fit (or why there is none), and the structures it tried and on which model (none,
+/// when no model passed its gate).
+pub(super) fn tried_models(models: &Models, lp: Loop, tried: Tried) -> String {
     let names: &[&str] = match lp {
         Loop::Speed => &["speed_linear", "surge"],
         Loop::Pitch | Loop::Depth => &["pitch_linear", "pitch"],
@@ -108,29 +130,27 @@ pub(super) fn tried_models(models: &Models, lp: Loop, linearised: bool) -> Strin
             },
         })
         .collect();
-    let structures = match lp {
-        Loop::Speed if linearised => {
-            "PI by feedback linearisation of the surge model (the linear model failed its gate)"
-        }
-        Loop::Speed => "PI+feedforward by pole placement, PI by IMC",
-        Loop::Pitch => "PID/PI by pole placement, PID by IMC",
-        Loop::Depth => "PI by pole placement over the pitch loop",
-        Loop::Heading if linearised => {
-            "PID by feedback linearisation of the yaw model (the linear model failed its gate)"
-        }
-        Loop::Heading => "PID/PI by pole placement, PD by IMC",
-    };
-    let how = match (linearised, lp) {
-        (true, Loop::Speed) => {
-            "designed on the linearised surge model and checked on the surge model"
-        }
-        (true, _) => "designed on the linearised yaw model and checked on the yaw model",
-        (false, _) => "each designed on the linear model only (the nonlinear model checks them)",
-    };
     format!(
-        " [models: {}; structures: {structures}, {how}]",
-        each.join(", ")
+        " [models: {}; structures: {}]",
+        each.join(", "),
+        structures(lp, tried)
     )
+}
+
+/// The structures a loop tried, and on which model it designed and checked them.
+fn structures(lp: Loop, tried: Tried) -> &'static str {
+    match (tried, lp) {
+        (Tried::Linear, Loop::Speed) => "PI+feedforward by pole placement, PI by IMC, each designed on the linear model only (the nonlinear model checks them)",
+        (Tried::Linear, Loop::Pitch) => "PID/PI by pole placement, PID by IMC, each designed on the linear model only (the nonlinear model checks them)",
+        (Tried::Linear, Loop::Depth) => "PI by pole placement over the pitch loop, designed on the linear pitch model (the nonlinear models check it)",
+        (Tried::Linear, Loop::Heading) => "PID/PI by pole placement, PD by IMC, each designed on the linear model only (the nonlinear model checks them)",
+        (Tried::Law, Loop::Speed) => "PI by feedback linearisation of the surge model (the linear model failed its gate), designed on u̇ = v and checked on the surge model",
+        (Tried::Law, Loop::Pitch) => "PID by feedback linearisation of the pitch model (the linear model failed its gate), designed on θ̈ = v and checked on the pitch model",
+        (Tried::Law, Loop::Depth) => "PI by pole placement over the pitch loop the pitch law closes, designed on the pitch model linearised at rest and checked on the nonlinear models",
+        (Tried::Law, Loop::Heading) => "PID by feedback linearisation of the yaw model (the linear model failed its gate), designed on ψ̈ = v and checked on the yaw model",
+        (Tried::Nothing, Loop::Depth) => "none designed: there is no pitch loop to cascade over",
+        (Tried::Nothing, _) => "none designed: neither the linear model nor the nonlinear one passes its gate",
+    }
 }
 
 #[cfg(test)]

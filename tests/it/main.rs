@@ -15,6 +15,7 @@ mod identify;
 mod large_bags;
 mod laws;
 mod mcap_robustness;
+mod pitch_law;
 mod real_logs;
 mod record;
 mod recursive;

@@ -897,7 +897,8 @@ fn a_loop_no_method_can_design_is_refused_with_what_was_tried() {
         .unwrap();
     assert!(
         line.contains("feedback linearisation cannot replace it: the model (yaw IV)")
-            && line.contains("PID by feedback linearisation of the yaw model")
+            && line.contains("structures: none designed: neither the linear model nor the nonlinear one passes its gate")
+            && !line.contains("designed on ψ̈ = v")
             && line.contains("heading_linear (held-out Fit 55.0 %)")
             && line.contains("yaw (held-out Fit 55.0 %)"),
         "{line}"
