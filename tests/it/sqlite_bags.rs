@@ -449,17 +449,31 @@ fn a_truncated_db3_gives_a_clear_error_or_a_prefix() {
 /// Serialises the runs of `rosbags-convert`: the shipped log is converted once per machine.
 static ROSBAGS: Mutex<()> = Mutex::new(());
 
-/// The shipped log converted by rosbags into `name` (`run_sqlite` or `run.bag`) in the
-/// temporary folder, made if absent; None (with a message) when rosbags-convert is missing.
+/// The shipped log converted by rosbags into `name` (`run_sqlite`, `run.bag`, or the sqlite3 bags
+/// compressed with zstd `run_sqlite_zstd_file` and `run_sqlite_zstd_message`) in the temporary
+/// folder, made if absent; None (with a message) when rosbags-convert is missing.
 pub fn shipped_converted(name: &str) -> Option<PathBuf> {
     let _guard = ROSBAGS.lock().unwrap_or_else(|e| e.into_inner());
     let len = std::fs::metadata(shipped_log()).unwrap().len();
     let dir = std::env::temp_dir().join(format!("lolo-id-rosbags-{len}"));
     std::fs::create_dir_all(&dir).unwrap();
     let sqlite = dir.join("run_sqlite");
-    let steps: [(PathBuf, PathBuf, &[&str]); 2] = [
+    let zstd = |mode| {
+        [
+            "--dst-storage",
+            "sqlite3",
+            "--compress",
+            "zstd",
+            "--compress-mode",
+            mode,
+        ]
+    };
+    let (file, message) = (zstd("file"), zstd("message"));
+    let steps: [(PathBuf, PathBuf, &[&str]); 4] = [
         (shipped_log(), sqlite.clone(), &["--dst-storage", "sqlite3"]),
         (sqlite.clone(), dir.join("run.bag"), &[]),
+        (shipped_log(), dir.join("run_sqlite_zstd_file"), &file),
+        (shipped_log(), dir.join("run_sqlite_zstd_message"), &message),
     ];
     for (src, dst, more) in steps {
         if dst.exists() {
@@ -517,14 +531,87 @@ pub fn same_as_shipped(converted: &McapLog, adjust: impl Fn(&mut Json)) {
     }
 }
 
+/// The shipped log through rosbags into a sqlite3 bag, plain and compressed with zstd in file
+/// and in message mode: every message decodes as in the MCAP.
 #[test]
 fn shipped_log_through_rosbags_sqlite_decodes_as_the_mcap() {
-    let Some(bag) = shipped_converted("run_sqlite") else {
+    for name in [
+        "run_sqlite",
+        "run_sqlite_zstd_file",
+        "run_sqlite_zstd_message",
+    ] {
+        let Some(bag) = shipped_converted(name) else {
+            return;
+        };
+        let (mcap, converted) = to_mcap(&bag, |out| rosbag2::convert(&bag, &[], out)).unwrap();
+        assert_eq!(converted.warnings, Vec::<String>::new(), "{name}");
+        same_as_shipped(&McapLog::open(&mcap.path).unwrap(), |_| {});
+    }
+}
+
+/// The name of the one file in `dir` whose name ends with `suffix`.
+fn only_file(dir: &Path, suffix: &str) -> String {
+    let names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(suffix))
+        .collect();
+    assert_eq!(names.len(), 1, "{}: {names:?}", dir.display());
+    names[0].clone()
+}
+
+/// A file-mode bag whose .db3.zstd is cut: the part that decompressed is read, with a warning
+/// naming the file; a message-mode bag with damaged frames leaves those messages out, saying how
+/// many. Through the binary: `doctor` reports, never panics.
+#[test]
+fn a_compressed_bag_cut_or_damaged_gives_its_readable_part_with_a_warning() {
+    let (Some(file), Some(message)) = (
+        shipped_converted("run_sqlite_zstd_file"),
+        shipped_converted("run_sqlite_zstd_message"),
+    ) else {
         return;
     };
-    let (mcap, converted) = to_mcap(&bag, |out| rosbag2::convert(&bag, &[], out)).unwrap();
-    assert_eq!(converted.warnings, Vec::<String>::new());
-    same_as_shipped(&McapLog::open(&mcap.path).unwrap(), |_| {});
+    let dir = super::common::tmp("zstd-damaged");
+    let cut = dir.join("cut");
+    std::fs::create_dir_all(&cut).unwrap();
+    std::fs::copy(file.join("metadata.yaml"), cut.join("metadata.yaml")).unwrap();
+    let packed_name = only_file(&file, ".db3.zstd");
+    let packed = std::fs::read(file.join(&packed_name)).unwrap();
+    std::fs::write(cut.join(&packed_name), &packed[..packed.len() * 3 / 4]).unwrap();
+    match to_mcap(&cut, |out| rosbag2::convert(&cut, &[], out)) {
+        Ok((_, c)) => assert!(
+            c.warnings.iter().any(|w| w.contains("was cut or damaged")) && c.messages > 0,
+            "{:?}",
+            c.warnings
+        ),
+        Err(e) => assert!(e.to_string().contains(&packed_name), "{e}"),
+    }
+    let (_, _, err) = super::common::run(&["doctor", cut.to_str().unwrap()]);
+    assert!(!err.contains("panicked"), "{err}");
+    // Message mode: the first bytes of every 50th message's frame overwritten.
+    let bad = dir.join("bad");
+    std::fs::create_dir_all(&bad).unwrap();
+    std::fs::copy(message.join("metadata.yaml"), bad.join("metadata.yaml")).unwrap();
+    let db_name = only_file(&message, ".db3");
+    let db = bad.join(&db_name);
+    std::fs::copy(message.join(&db_name), &db).unwrap();
+    let conn = rusqlite::Connection::open(&db).unwrap();
+    let n = conn
+        .execute(
+            "UPDATE messages SET data = CAST(X'00000000' || substr(data, 5) AS BLOB) WHERE id % 50 = 0",
+            [],
+        )
+        .unwrap();
+    drop(conn);
+    let (_, c) = to_mcap(&bad, |out| rosbag2::convert(&bad, &[], out)).unwrap();
+    assert!(
+        c.warnings
+            .iter()
+            .any(|w| w.contains(&format!("{n} messages whose zstd frame does not unpack"))),
+        "{n}: {:?}",
+        c.warnings
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// Conversion speed; run with `cargo test --release --test it sqlite_bags::throughput --
@@ -598,8 +685,9 @@ fn fitted_gains(log: &Path, spec: &Path, out: &Path) -> String {
         .collect()
 }
 
-/// The shipped log converted by an independent writer (rosbags) to a sqlite3 bag and to a ROS 1
-/// bag fits to the same gains as the MCAP. rosbags does not carry MCAP metadata records over, so
+/// The shipped log converted by an independent writer (rosbags) to a sqlite3 bag (plain, and
+/// compressed with zstd in file and message mode) and to a ROS 1 bag fits to the same gains as
+/// the MCAP. rosbags does not carry MCAP metadata records over, so
 /// the vehicle's limits (which the MCAP declares in its metadata) are given in the spec to all
 /// three; without them the limits of the converted logs are guessed from the data.
 #[test]
@@ -619,7 +707,16 @@ fn logs_converted_by_rosbags_fit_to_the_gains_of_the_mcap() {
     .unwrap();
     let want = fitted_gains(&shipped_log(), &spec, &dir.join("mcap.fit"));
     assert!(want.contains("kp = "), "{want}");
-    for (name, log) in [("sqlite3", &sqlite), ("ros1", &ros1)] {
+    let compressed = ["run_sqlite_zstd_file", "run_sqlite_zstd_message"].map(shipped_converted);
+    let [Some(zfile), Some(zmessage)] = compressed else {
+        return;
+    };
+    for (name, log) in [
+        ("sqlite3", &sqlite),
+        ("ros1", &ros1),
+        ("sqlite3 zstd file", &zfile),
+        ("sqlite3 zstd message", &zmessage),
+    ] {
         let got = fitted_gains(log, &spec, &dir.join(format!("{name}.fit")));
         assert_eq!(got, want, "{name}: {}", log.display());
     }

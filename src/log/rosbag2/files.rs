@@ -8,13 +8,20 @@
 
 use std::path::{Path, PathBuf};
 
+use super::compressed::Compression;
 use crate::log::LogError;
 
-/// The bag's files in recording order, checked to exist.
-pub(super) fn bag_files(input: &Path) -> Result<Vec<PathBuf>, LogError> {
+/// The bag's files in recording order, checked to exist, and how they are compressed.
+pub(super) fn bag_files(input: &Path) -> Result<(Vec<PathBuf>, Compression), LogError> {
     if !input.is_dir() {
         if input.is_file() {
-            return Ok(vec![input.to_path_buf()]);
+            let packed = input.extension().is_some_and(|e| e == "zstd");
+            let compression = if packed {
+                Compression::File
+            } else {
+                Compression::None
+            };
+            return Ok((vec![input.to_path_buf()], compression));
         }
         return Err(LogError::Other(format!(
             "{}: no such file or folder; give a rosbag2 folder (with metadata.yaml) or a .db3 file",
@@ -22,13 +29,13 @@ pub(super) fn bag_files(input: &Path) -> Result<Vec<PathBuf>, LogError> {
         )));
     }
     let yaml = input.join("metadata.yaml");
-    let listed = match std::fs::read_to_string(&yaml) {
+    let (listed, compression) = match std::fs::read_to_string(&yaml) {
         Ok(text) => {
-            check_compression(&yaml, &text)?;
+            let compression = compression(&yaml, &text)?;
             let list = list_value(&text, "relative_file_paths");
-            list.iter().map(|f| input.join(f)).collect()
+            (list.iter().map(|f| input.join(f)).collect(), compression)
         }
-        Err(_) => Vec::new(),
+        Err(_) => (Vec::new(), Compression::None),
     };
     let files = if listed.is_empty() {
         db3_files(input)?
@@ -48,7 +55,7 @@ pub(super) fn bag_files(input: &Path) -> Result<Vec<PathBuf>, LogError> {
             input.display()
         )));
     }
-    Ok(files)
+    Ok((files, compression))
 }
 
 /// The `.db3` files of `dir`, in natural order (`bag_2` before `bag_10`).
@@ -77,19 +84,24 @@ fn natural_key(path: &Path) -> (String, u64) {
     (head.to_string(), number.parse().unwrap_or(0))
 }
 
-/// A compressed bag is refused with what to do: its files or messages are zstd frames.
-fn check_compression(yaml: &Path, text: &str) -> Result<(), LogError> {
+/// How the bag is compressed: zstd in `file` or `message` mode (rosbag2 writes the mode in
+/// capitals, rosbags in small letters); another format or mode is refused with what to do.
+fn compression(yaml: &Path, text: &str) -> Result<Compression, LogError> {
     let format = scalar_value(text, "compression_format").unwrap_or_default();
     if format.is_empty() {
-        return Ok(());
+        return Ok(Compression::None);
     }
     let mode = scalar_value(text, "compression_mode").unwrap_or_default();
-    Err(LogError::Other(format!(
-        "{}: the bag is compressed ({format}, mode `{mode}`), which lolo-id does not read yet; \
-         decompress it first (`ros2 bag convert` with an output of compression_format \"\", or \
-         `rosbags-convert --src BAG --dst OUT.mcap`)",
-        yaml.display()
-    )))
+    match (format.as_str(), mode.to_ascii_lowercase().as_str()) {
+        ("zstd", "file") => Ok(Compression::File),
+        ("zstd", "message") => Ok(Compression::Message),
+        _ => Err(LogError::Other(format!(
+            "{}: the bag is compressed ({format}, mode `{mode}`); lolo-id reads zstd in file \
+             and message mode; decompress it first (`ros2 bag convert` with an output of \
+             compression_format \"\", or `rosbags-convert --src BAG --dst OUT.mcap`)",
+            yaml.display()
+        ))),
+    }
 }
 
 /// The value of the first `key: value` line, unquoted.
@@ -142,12 +154,24 @@ mod tests {
             scalar_value(YAML, "compression_format").as_deref(),
             Some("")
         );
-        assert!(check_compression(Path::new("m.yaml"), YAML).is_ok());
-        let zstd = YAML.replace("compression_format: \"\"", "compression_format: zstd");
-        let e = check_compression(Path::new("m.yaml"), &zstd)
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("compressed (zstd"), "{e}");
+        let m = Path::new("m.yaml");
+        assert_eq!(compression(m, YAML).unwrap(), Compression::None);
+        let zstd = |mode: &str| {
+            YAML.replace("compression_format: \"\"", "compression_format: zstd")
+                .replace(
+                    "compression_mode: \"\"",
+                    &format!("compression_mode: {mode}"),
+                )
+        };
+        assert_eq!(compression(m, &zstd("FILE")).unwrap(), Compression::File);
+        assert_eq!(
+            compression(m, &zstd("message")).unwrap(),
+            Compression::Message
+        );
+        let e = compression(m, &zstd("storage")).unwrap_err().to_string();
+        assert!(e.contains("compressed (zstd, mode `storage`)"), "{e}");
+        let lz4 = YAML.replace("compression_format: \"\"", "compression_format: lz4");
+        assert!(compression(m, &lz4).is_err());
         // rosbags writes the list without indentation of its items.
         let flat = "relative_file_paths:\n- x.db3\nstorage_identifier: sqlite3\n";
         assert_eq!(list_value(flat, "relative_file_paths"), ["x.db3"]);

@@ -1,6 +1,7 @@
 //! ROS 2 bags in rosbag2's sqlite3 storage (the default before Jazzy): a folder with
 //! `metadata.yaml` and one or more `.db3` files, or a single `.db3` file, converted into an
-//! MCAP with ros2msg schemas and the CDR payloads unchanged ([`convert`]).
+//! MCAP with ros2msg schemas and the CDR payloads unchanged ([`convert`]); bags compressed with
+//! zstd, in file or message mode, are unpacked as they are read ([`compressed`]).
 //!
 //! The files are read with SQLite itself, each with one streaming query in timestamp order,
 //! merged across the files of a split bag by timestamp: one row per file is in memory at a
@@ -14,6 +15,7 @@
 //! before, with a warning in [`Converted::warnings`]. A topic whose type has no definition
 //! is left out with a warning when other topics convert, and is an error when none does.
 
+mod compressed;
 mod db3;
 mod definitions;
 mod files;
@@ -26,6 +28,7 @@ use rusqlite::{Rows, Statement};
 use super::builtin_msgs;
 use super::convert::{Converted, McapOut};
 use super::LogError;
+use compressed::{Compression, Unpacked};
 use db3::{next_message, Db3, DefinitionRow, MessageRow};
 
 /// Converts the rosbag2 sqlite3 bag at `input` (a bag folder or one `.db3` file) into `out`,
@@ -38,11 +41,23 @@ pub fn convert(
     out: &mut McapOut,
 ) -> Result<Converted, LogError> {
     builtin_msgs::check_msg_path(msg_path).map_err(LogError::Other)?;
-    let dbs = files::bag_files(input)?
+    let (files, compression) = files::bag_files(input)?;
+    let mut conv = Conversion::new(input, msg_path, out.messages(), compression)?;
+    // Kept until the conversion ends: the unpacked files are removed when dropped.
+    let unpacked = match compression {
+        Compression::File => files
+            .iter()
+            .map(|f| compressed::unpack(f))
+            .collect::<Result<Vec<_>, _>>()?,
+        Compression::None | Compression::Message => Vec::new(),
+    };
+    conv.warnings
+        .extend(unpacked.iter().filter_map(|u| u.warning.clone()));
+    let dbs = files
         .iter()
-        .map(|f| Db3::open(f))
+        .enumerate()
+        .map(|(k, f)| open(f, unpacked.get(k)))
         .collect::<Result<Vec<_>, _>>()?;
-    let mut conv = Conversion::new(input, msg_path, out.messages());
     for db in &dbs {
         conv.add_file(db)?;
     }
@@ -67,6 +82,17 @@ pub fn convert(
     }
     conv.stream(&mut cursors, out)?;
     conv.finish(out)
+}
+
+/// The storage file `file`, or the file it was unpacked into (named as the bag's file).
+fn open(file: &Path, unpacked: Option<&Unpacked>) -> Result<Db3, LogError> {
+    match unpacked {
+        Some(u) => Db3::open(&u.path).map(|mut db| {
+            db.path = file.to_path_buf();
+            db
+        }),
+        None => Db3::open(file),
+    }
 }
 
 /// A file's message query with its next row.
@@ -155,11 +181,21 @@ struct Conversion<'a> {
     orphans: u64,
     negative: u64,
     messages_before: u64,
+    compression: Compression,
+    unpacker: compressed::MessageUnpacker,
+    /// Messages whose zstd frame did not unpack, and the first reason.
+    damaged: u64,
+    damage: Option<String>,
 }
 
 impl<'a> Conversion<'a> {
-    fn new(input: &'a Path, msg_path: &'a [PathBuf], messages_before: u64) -> Self {
-        Conversion {
+    fn new(
+        input: &'a Path,
+        msg_path: &'a [PathBuf],
+        messages_before: u64,
+        compression: Compression,
+    ) -> Result<Self, LogError> {
+        Ok(Conversion {
             input,
             msg_path,
             topics: Vec::new(),
@@ -170,7 +206,11 @@ impl<'a> Conversion<'a> {
             orphans: 0,
             negative: 0,
             messages_before,
-        }
+            compression,
+            unpacker: compressed::MessageUnpacker::new()?,
+            damaged: 0,
+            damage: None,
+        })
     }
 
     /// Adds a file's topics (the same name and type in several files is one topic) and
@@ -226,12 +266,23 @@ impl<'a> Conversion<'a> {
             self.orphans += 1;
             return Ok(());
         };
+        let data = match self.compression {
+            Compression::Message => match self.unpacker.unpack(&row.data) {
+                Ok(d) => d,
+                Err(e) => {
+                    self.damaged += 1;
+                    self.damage.get_or_insert(e);
+                    return Ok(());
+                }
+            },
+            Compression::None | Compression::File => row.data,
+        };
         if matches!(self.topics[t].state, State::Pending) {
-            self.topics[t].state = self.resolve(t, Some(&row.data), out)?;
+            self.topics[t].state = self.resolve(t, Some(&data), out)?;
         }
         let topic = &mut self.topics[t];
         match (&topic.state, u64::try_from(row.timestamp)) {
-            (State::Channel(id), Ok(time)) => out.message(*id, time, time, &row.data)?,
+            (State::Channel(id), Ok(time)) => out.message(*id, time, time, &data)?,
             (State::Channel(_), Err(_)) => self.negative += 1,
             _ => topic.skipped += 1,
         }
@@ -307,6 +358,14 @@ impl<'a> Conversion<'a> {
                 "{}: {} messages name a topic id that is not in the topics table; left out",
                 self.input.display(),
                 self.orphans
+            ));
+        }
+        if self.damaged > 0 {
+            self.warnings.push(format!(
+                "{}: {} messages whose zstd frame does not unpack ({}); left out",
+                self.input.display(),
+                self.damaged,
+                self.damage.as_deref().unwrap_or("")
             ));
         }
         if self.negative > 0 {
