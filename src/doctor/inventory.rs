@@ -225,13 +225,27 @@ impl Inventory {
     }
 }
 
+/// The bytes of the file at `path`, or of the files in the folder (a rosbag2 bag), 0 when
+/// unreadable.
+fn size_on_disk(path: &std::path::Path) -> u64 {
+    match std::fs::read_dir(path) {
+        Ok(entries) => entries
+            .flatten()
+            .filter_map(|e| e.metadata().ok())
+            .filter(|m| m.is_file())
+            .map(|m| m.len())
+            .sum(),
+        Err(_) => std::fs::metadata(path).map(|m| m.len()).unwrap_or(0),
+    }
+}
+
 /// What `log` is: its size, whether it is indexed, its warnings and metadata records.
 fn file_report(log: &McapLog) -> FileReport {
     let meta = log.metadata().unwrap_or_default();
     FileReport {
         path: log.path().to_path_buf(),
         format: log.format().name().to_string(),
-        bytes: std::fs::metadata(log.path()).map(|m| m.len()).unwrap_or(0),
+        bytes: size_on_disk(log.path()),
         indexed: log.is_indexed(),
         warnings: log.warnings(),
         metadata: meta.iter().map(|(n, _)| n.clone()).collect(),

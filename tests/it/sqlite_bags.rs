@@ -752,3 +752,20 @@ fn doctor_takes_msg_path_for_types_it_does_not_know() {
     assert!(out.contains("test_msgs/msg/BasicTypes"), "{out}");
     std::fs::remove_dir_all(&msgs).unwrap();
 }
+
+/// `doctor` on a bag folder gives the size of its files (metadata.yaml and the .db3 files),
+/// not the folder entry's.
+#[test]
+fn doctor_gives_a_bag_folders_size() {
+    let Some(bag) = shipped_converted("run_sqlite") else {
+        return;
+    };
+    let bytes: u64 = std::fs::read_dir(&bag)
+        .unwrap()
+        .map(|e| e.unwrap().metadata().unwrap().len())
+        .sum();
+    let (ok, out, err) = super::common::run(&["doctor", bag.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    let want = format!("{}: {:.2} MB, ROS 2 bag", bag.display(), bytes as f64 / 1e6);
+    assert!(bytes > 1_000_000 && out.contains(&want), "{want}\n{out}");
+}
