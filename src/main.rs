@@ -79,11 +79,21 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Doctor { input } => {
-            let report = lolo_id::doctor::doctor(&input.log, input.map.as_deref())?;
-            print!("{}", report.render());
+            let bar = spinner(format!("doctor: reading {}", list(&input.log)));
+            let report = lolo_id::doctor::doctor(&input.log, input.map.as_deref());
+            bar.finish_and_clear();
+            print!("{}", report?.render());
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+/// A spinner on stderr saying `what` (drawn only on a terminal), ticking until cleared.
+fn spinner(what: String) -> ProgressBar {
+    let bar = ProgressBar::new_spinner();
+    bar.set_message(what);
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    bar
 }
 
 /// Success, or 2: the command ran but not everything it did passed.
