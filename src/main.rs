@@ -277,15 +277,15 @@ fn cmd_record(args: RecordArgs) -> anyhow::Result<ExitCode> {
         // A second Ctrl-C while finishing is ignored: the file is being closed.
         let _ = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst));
     }
-    let (cfg, _) = record::prepare(&opts)?;
-    let total = cfg.plan.duration_s();
+    let prepared = record::prepare(&opts)?;
+    let total = prepared.0.plan.duration_s();
     let bar =
         ProgressBar::with_draw_target(Some(total.ceil() as u64), ProgressDrawTarget::stderr());
     bar.set_style(
         ProgressStyle::with_template("recording {bar:40} {pos}/{len} s simulated ({eta} left)")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    let summary = record::record(&opts, &stop, |t| bar.set_position(t as u64))
+    let summary = record::record_prepared(&opts, prepared, &stop, |t| bar.set_position(t as u64))
         .with_context(|| format!("recording {} failed", opts.output.display()))?;
     bar.finish_and_clear();
     print_recorded(&summary, &opts);

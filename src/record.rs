@@ -272,8 +272,19 @@ pub fn record(
     stop: &AtomicBool,
     progress: impl FnMut(f64),
 ) -> anyhow::Result<RecordSummary> {
+    let prepared = prepare(opts)?;
+    record_prepared(opts, prepared, stop, progress)
+}
+
+/// [`record`] of what [`prepare`] made of `opts` (a caller that needs the plan's duration
+/// first prepares once).
+pub fn record_prepared(
+    opts: &RecordOptions,
+    (cfg, scenario): (SimConfig, Scenario),
+    stop: &AtomicBool,
+    progress: impl FnMut(f64),
+) -> anyhow::Result<RecordSummary> {
     let started = Instant::now();
-    let (cfg, scenario) = prepare(opts)?;
     let mut writer = LogWriter::create_adaptive(
         &opts.output,
         opts.force,
