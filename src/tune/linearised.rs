@@ -46,17 +46,7 @@ pub fn yaw_law_plant(
     spec: &Spec,
     speed_u0: Option<f64>,
 ) -> Result<YawLawPlant, String> {
-    let me = models
-        .get("yaw")
-        .filter(|me| me.error.is_none())
-        .ok_or("the yaw model was not estimated")?;
-    let r = me.chosen_result().ok_or("the yaw model has no estimate")?;
-    let from = Provenance {
-        model: "yaw".into(),
-        estimator: me.chosen.map(|e| e.as_str()).unwrap_or("").to_string(),
-        heldout_fit: r.fit.heldout_mean,
-    };
-    plants::gate(Loop::Heading, r, &from, &["th3"], spec)?;
+    let (r, from) = plants::law_model(models, "yaw", Loop::Heading, &["th3"], spec)?;
     let th = |n: &str| r.value(n).filter(|v| v.is_finite()).unwrap_or(0.0);
     let u0 = models
         .get("heading_linear")
@@ -211,36 +201,6 @@ pub(super) fn min_speed(cx: &Ctx, u0: f64) -> f64 {
             .filter(|v| *v > 0.05))
         .unwrap_or(0.5 * u0)
         .min(u0)
-}
-
-/// Why the speed, pitch or heading loop is designed by feedback linearisation: the linear
-/// model's failed gate and the surge, pitch or yaw model's Fit, with the band of ω.
-pub(super) fn why_linearised(cx: &Ctx, lp: Loop, d: &LoopDesign) -> String {
-    let (linear, model, integrator) = match lp {
-        Loop::Speed => (cx.plants.speed.as_ref().err(), "surge", "u̇ = v"),
-        Loop::Pitch | Loop::Depth => (cx.plants.pitch.as_ref().err(), "pitch", "θ̈ = v"),
-        Loop::Heading => (cx.plants.heading.as_ref().err(), "yaw", "ψ̈ = v"),
-    };
-    let prefix = format!("{lp}: ");
-    let linear = linear
-        .map(|e| e.strip_prefix(&prefix).unwrap_or(e))
-        .unwrap_or("the spec asks for it");
-    let fit = d
-        .model
-        .as_ref()
-        .and_then(|m| m.heldout_fit)
-        .map(|f| format!("{f:.1} %"))
-        .unwrap_or_else(|| "—".into());
-    let band = d
-        .omega_choice
-        .as_ref()
-        .and_then(|c| c.feasible)
-        .map(|f| format!(" on ω in [{:.4}, {:.4}] rad/s", f[0], f[1]))
-        .unwrap_or_default();
-    format!(
-        "{} by feedback linearisation of the {model} model (held-out Fit {fit}; docs/method.md §5.9), pole placement on {integrator}{band}: the linear {lp} model is unusable: {linear}",
-        d.structure.map(|s| s.as_str()).unwrap_or("?")
-    )
 }
 
 #[cfg(test)]

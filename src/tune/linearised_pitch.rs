@@ -60,19 +60,7 @@ pub fn pitch_law_plant(
     spec: &Spec,
     speed_u0: Option<f64>,
 ) -> Result<PitchLawPlant, String> {
-    let me = models
-        .get("pitch")
-        .filter(|me| me.error.is_none())
-        .ok_or("the pitch model was not estimated")?;
-    let r = me
-        .chosen_result()
-        .ok_or("the pitch model has no estimate")?;
-    let from = Provenance {
-        model: "pitch".into(),
-        estimator: me.chosen.map(|e| e.as_str()).unwrap_or("").to_string(),
-        heldout_fit: r.fit.heldout_mean,
-    };
-    plants::gate(Loop::Pitch, r, &from, &["th4"], spec)?;
+    let (r, from) = plants::law_model(models, "pitch", Loop::Pitch, &["th4"], spec)?;
     let th = |n: &str| r.value(n).filter(|v| v.is_finite()).unwrap_or(0.0);
     let u0 = models
         .get("pitch_linear")

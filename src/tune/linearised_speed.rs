@@ -49,19 +49,7 @@ pub fn surge_law_plant(
     spec: &Spec,
     propellers: Option<u32>,
 ) -> Result<SurgeLawPlant, String> {
-    let me = models
-        .get("surge")
-        .filter(|me| me.error.is_none())
-        .ok_or("the surge model was not estimated")?;
-    let r = me
-        .chosen_result()
-        .ok_or("the surge model has no estimate")?;
-    let from = Provenance {
-        model: "surge".into(),
-        estimator: me.chosen.map(|e| e.as_str()).unwrap_or("").to_string(),
-        heldout_fit: r.fit.heldout_mean,
-    };
-    plants::gate(Loop::Speed, r, &from, &["th3"], spec)?;
+    let (r, from) = plants::law_model(models, "surge", Loop::Speed, &["th3"], spec)?;
     let th = |n: &str| r.value(n).filter(|v| v.is_finite()).unwrap_or(0.0);
     let share = if propellers == Some(1) { 0.5 } else { 1.0 };
     let (th1, th2, th3) = (th("th1"), th("th2"), th("th3") * share);

@@ -421,7 +421,7 @@ fn design_loop(
         match choose(cx, lp, fixed, gains, bandwidth, separation, by(m)) {
             Ok(mut c) => {
                 c.design.why = match m {
-                    Method::FeedbackLinearisation => linearised::why_linearised(cx, lp, &c.design),
+                    Method::FeedbackLinearisation => why::why_linearised(cx, lp, &c.design),
                     _ => why_chosen(lp, m, &c.design, &tried),
                 };
                 narrow_band(lp, &mut c.design);

@@ -252,6 +252,31 @@ fn pick<'a>(
     }
 }
 
+/// A nonlinear model a linearising law is designed on: its chosen estimate and where it came
+/// from, gated as the linear models are (held-out Fit, the relative σ of `keys`).
+pub(super) fn law_model<'a>(
+    models: &'a Models,
+    name: &str,
+    lp: Loop,
+    keys: &[&str],
+    spec: &Spec,
+) -> Result<(&'a EstimatorResult, Provenance), String> {
+    let me = models
+        .get(name)
+        .filter(|me| me.error.is_none())
+        .ok_or_else(|| format!("the {name} model was not estimated"))?;
+    let r = me
+        .chosen_result()
+        .ok_or_else(|| format!("the {name} model has no estimate"))?;
+    let from = Provenance {
+        model: name.into(),
+        estimator: me.chosen.map(|e| e.as_str()).unwrap_or("").to_string(),
+        heldout_fit: r.fit.heldout_mean,
+    };
+    gate(lp, r, &from, keys, spec)?;
+    Ok((r, from))
+}
+
 /// Gate: the held-out Fit and the relative standard errors of the key parameters, both of the
 /// model the loop is designed on. No held-out Fit, or an unknown σ, refuses too.
 pub(super) fn gate(

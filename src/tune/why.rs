@@ -3,7 +3,7 @@
 //! structures it had to work with.
 
 use super::design::Method;
-use super::LoopDesign;
+use super::{Ctx, LoopDesign};
 use crate::base::Loop;
 use crate::ident::models::Models;
 
@@ -26,12 +26,7 @@ pub(super) fn why_chosen(
     d: &LoopDesign,
     tried: &[(Method, String)],
 ) -> String {
-    let band = d
-        .omega_choice
-        .as_ref()
-        .and_then(|c| c.feasible)
-        .map(|f| format!(" on ω in [{:.4}, {:.4}] rad/s", f[0], f[1]))
-        .unwrap_or_default();
+    let band = band(d);
     let structure = d.structure.map(|s| s.as_str()).unwrap_or("?");
     let failed: Vec<String> = tried
         .iter()
@@ -53,11 +48,46 @@ pub(super) fn why_chosen(
             1.0 / d.omega,
             failed.join("; ")
         ),
-        // With the linear model's reason: linearised::why_linearised.
+        // With the linear model's reason: why_linearised.
         Method::FeedbackLinearisation => {
             format!("{structure} by feedback linearisation (docs/method.md §5.9){band}")
         }
     }
+}
+
+/// Why the speed, pitch or heading loop is designed by feedback linearisation: the linear
+/// model's failed gate and the surge, pitch or yaw model's Fit, with the band of ω.
+pub(super) fn why_linearised(cx: &Ctx, lp: Loop, d: &LoopDesign) -> String {
+    let (linear, model, integrator) = match lp {
+        Loop::Speed => (cx.plants.speed.as_ref().err(), "surge", "u̇ = v"),
+        Loop::Pitch | Loop::Depth => (cx.plants.pitch.as_ref().err(), "pitch", "θ̈ = v"),
+        Loop::Heading => (cx.plants.heading.as_ref().err(), "yaw", "ψ̈ = v"),
+    };
+    let prefix = format!("{lp}: ");
+    let linear = linear
+        .map(|e| e.strip_prefix(&prefix).unwrap_or(e))
+        .unwrap_or("the spec asks for it");
+    let fit = d
+        .model
+        .as_ref()
+        .and_then(|m| m.heldout_fit)
+        .map(|f| format!("{f:.1} %"))
+        .unwrap_or_else(|| "—".into());
+    let band = band(d);
+    format!(
+        "{} by feedback linearisation of the {model} model (held-out Fit {fit}; docs/method.md §5.9), pole placement on {integrator}{band}: the linear {lp} model is unusable: {linear}",
+        d.structure.map(|s| s.as_str()).unwrap_or("?")
+    )
+}
+
+/// The feasible band of ω the design was chosen on, as " on ω in [lo, hi] rad/s" (empty when
+/// ω was given).
+fn band(d: &LoopDesign) -> String {
+    d.omega_choice
+        .as_ref()
+        .and_then(|c| c.feasible)
+        .map(|f| format!(" on ω in [{:.4}, {:.4}] rad/s", f[0], f[1]))
+        .unwrap_or_default()
 }
 
 /// A feasible ω band narrower than a factor 1.5 is said with its numbers: another recording of
