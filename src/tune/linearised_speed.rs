@@ -20,8 +20,8 @@ use crate::sim::steps::StepTest;
 /// speed loop's common command, the trim at the design speed, and where the model came from.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SurgeLawPlant {
-    /// θ1 (1/s), θ2 (1/m), θ3 ((m/s²)/RPM², halved for one propeller: the model's thrust is
-    /// (|n1|n1 + |n2|n2)/2).
+    /// θ1 (1/s), θ2 (1/m), θ3 ((m/s²)/RPM²: the model's thrust is (|n1|n1 + |n2|n2)/2, and a
+    /// single propeller stands for both (`base::propellers`), so θ3 is its own).
     pub th1: f64,
     pub th2: f64,
     pub th3: f64,
@@ -44,15 +44,10 @@ impl SurgeLawPlant {
 
 /// The surge model for the linearised law, or why it cannot be used: absent, failing the same
 /// gate as the linear models (held-out Fit, the relative σ of θ3), or without a trim at u0.
-pub fn surge_law_plant(
-    models: &Models,
-    spec: &Spec,
-    propellers: Option<u32>,
-) -> Result<SurgeLawPlant, String> {
+pub fn surge_law_plant(models: &Models, spec: &Spec) -> Result<SurgeLawPlant, String> {
     let (r, from) = plants::law_model(models, "surge", Loop::Speed, &["th3"], spec)?;
     let th = |n: &str| r.value(n).filter(|v| v.is_finite()).unwrap_or(0.0);
-    let share = if propellers == Some(1) { 0.5 } else { 1.0 };
-    let (th1, th2, th3) = (th("th1"), th("th2"), th("th3") * share);
+    let (th1, th2, th3) = (th("th1"), th("th2"), th("th3"));
     let u0 = models
         .get("speed_linear")
         .and_then(|m| m.operating_speed_m_s)

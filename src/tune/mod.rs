@@ -612,7 +612,7 @@ fn verify(
 pub fn tune(models: &Models, spec: &Spec, base: &GainSet) -> TuneResult {
     let plants = Plants::from_models(models, spec);
     let yaw_law = linearised::yaw_law_plant(models, spec, plants.speed.as_ref().ok().map(|s| s.u0));
-    let surge_law = linearised_speed::surge_law_plant(models, spec, plants.propellers);
+    let surge_law = linearised_speed::surge_law_plant(models, spec);
     let pitch_law =
         linearised_pitch::pitch_law_plant(models, spec, plants.speed.as_ref().ok().map(|s| s.u0));
     let cx = Ctx {

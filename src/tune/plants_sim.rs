@@ -345,13 +345,12 @@ impl LinearPlant {
     }
 }
 
-/// The surge model's θ1, θ2, θ3 as the linearised speed law takes them (θ3 halved for one
-/// propeller), where there is no linear speed model and the surge model has a thrust term.
+/// The surge model's θ1, θ2, θ3 as the linearised speed law takes them, where there is no
+/// linear speed model and the surge model has a thrust term.
 fn surge_terms(p: &Plants) -> Option<(f64, f64, f64)> {
     let s = p.nonlinear.surge.as_ref().filter(|_| p.speed.is_err())?;
     let th = |n: &str| s.get(n).copied().filter(|v| v.is_finite()).unwrap_or(0.0);
-    let share = if p.propellers == Some(1) { 0.5 } else { 1.0 };
-    let t3 = th("th3") * share;
+    let t3 = th("th3");
     (t3 > 0.0).then_some((th("th1"), th("th2"), t3))
 }
 
