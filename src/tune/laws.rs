@@ -183,16 +183,11 @@ fn allocation(plants: &Plants, spec: &Spec, notes: &mut Vec<String>) -> Option<H
 /// The speed law: the surge model's drag cancelled, a PI on u̇ = v at the speed loop's ω, ζ.
 fn speed_law(plants: &Plants, l: &LoopDesign, notes: &mut Vec<String>) -> Option<SpeedLinearising> {
     let m = &plants.nonlinear.surge;
-    // One propeller: (|n1|n1 + |n2|n2)/2 with n2 = 0 is half the thrust of two.
-    let share = if plants.propellers == Some(1) {
-        0.5
-    } else {
-        1.0
-    };
+    // θ3 as the model has it, also for one propeller (it stands for both: base::propellers).
     let s = SpeedLinearising {
         th1: param(m, "th1").unwrap_or(0.0),
         th2: param(m, "th2").unwrap_or(0.0),
-        th3: param(m, "th3")? * share,
+        th3: param(m, "th3")?,
         kp: 2.0 * l.zeta * l.omega,
         ki: l.omega * l.omega,
         setpoint_weight: 0.0,

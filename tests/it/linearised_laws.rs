@@ -99,6 +99,40 @@ fn a_one_propeller_vehicle_flies_the_speed_law_as_designed() {
         nise <= 0.05 && os <= 5.0,
         "speed on the truth: nISE {nise:.4}, overshoot {os:.2} %"
     );
+    // With the default gate the linear design flies and the law is written beside it: its θ3
+    // is the surge model's.
+    let (out, _, _) = tuned_with_gate(&dir, &log, 70.0);
+    let (g, _) = GainSet::load(&out.join("gains.toml")).unwrap();
+    assert_eq!(g.speed.law, Law::Pid);
+    let written = g
+        .feedback_linearisation
+        .speed
+        .expect("the speed law written")
+        .th3;
+    let th3 = surge_th3(&dir.join("models.json"));
+    assert!(
+        (written - th3).abs() <= 1e-12 * th3.abs(),
+        "written {written:e}, surge θ3 {th3:e}"
+    );
+}
+
+/// θ3 of the surge model's chosen estimate in a models file.
+fn surge_th3(models: &Path) -> f64 {
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(models).unwrap()).unwrap();
+    let find = |v: &serde_json::Value, key: &str, want: &serde_json::Value| {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .find(|x| &x[key] == want)
+            .unwrap()
+            .clone()
+    };
+    let surge = find(&m["models"], "model", &"surge".into());
+    let chosen = find(&surge["results"], "estimator", &surge["chosen"]);
+    find(&chosen["params"], "name", &"th3".into())["value"]
+        .as_f64()
+        .unwrap()
 }
 
 /// `estimate` of `log` and `tune` with the held-out Fit gate at `gate` %: the gains folder,
