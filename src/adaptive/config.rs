@@ -19,6 +19,10 @@ pub struct AdaptiveConfig {
     pub max_relative_std_err: f64,
     /// Plausible bounds: each continuous parameter within ±this fraction of the offline one.
     pub bound_fraction: f64,
+    /// The test for a change: a parameter of the plant at the design point within this many
+    /// standard errors of the offline one is taken as the offline one (0: every estimate
+    /// taken as it is).
+    pub min_change_sigma: f64,
     /// Largest relative change of a gain per update, in (0, 1): a gain moved by its whole value
     /// reaches 0 (and one at 0 stays there), beyond it changes sign.
     pub max_gain_change: f64,
@@ -56,6 +60,7 @@ impl Default for AdaptiveConfig {
             lambda: 1.0 - 1.0 / 1500.0,
             max_relative_std_err: 0.1,
             bound_fraction: 0.5,
+            min_change_sigma: 2.0,
             max_gain_change: 0.2,
             revert_ratio: 4.0,
             loops: vec![Loop::Speed, Loop::Pitch, Loop::Heading],
@@ -122,6 +127,12 @@ impl AdaptiveConfig {
             return Err(format!(
                 "bound_fraction must be in (0, 1) (signs are fixed), not {}",
                 self.bound_fraction
+            ));
+        }
+        if !(self.min_change_sigma.is_finite() && self.min_change_sigma >= 0.0) {
+            return Err(format!(
+                "min_change_sigma must be ≥ 0 (standard errors), not {}",
+                self.min_change_sigma
             ));
         }
         if !(positive(self.max_gain_change) && self.max_gain_change < 1.0) {

@@ -16,11 +16,13 @@ use crate::ident::structures::{continuous_gradient, continuous_values, diverged,
 use crate::sim::Sample;
 use crate::tune::TuneResult;
 
-/// A loop model's input and output at one sample.
+/// A loop model's input and output at one sample, and the vehicle's speed then (m/s; NaN when
+/// not measured), the operating point the estimate is of.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct Signals {
     pub input: f64,
     pub output: f64,
+    pub speed: f64,
 }
 
 /// What a loop model's input and output are, said for a person.
@@ -30,12 +32,15 @@ pub(super) struct SignalNames {
     pub output: &'static str,
 }
 
-/// The control-rate samples of the row being made: their sums and count, of `size`.
+/// The control-rate samples of the row being made: their sums and count, of `size` (the speed's
+/// over the samples that measured it).
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Block {
     input: f64,
     output: f64,
+    speed: f64,
     n: usize,
+    speed_n: usize,
     size: usize,
 }
 
@@ -45,16 +50,23 @@ impl Block {
         Block {
             input: 0.0,
             output: 0.0,
+            speed: 0.0,
             n: 0,
+            speed_n: 0,
             size,
         }
     }
 
-    /// Adds a sample; every `size`-th one gives the block's mean and starts a new block.
+    /// Adds a sample; every `size`-th one gives the block's mean (its speed NaN when no sample
+    /// measured it) and starts a new block.
     fn add(&mut self, s: Signals) -> Option<Signals> {
         self.input += s.input;
         self.output += s.output;
         self.n += 1;
+        if s.speed.is_finite() {
+            self.speed += s.speed;
+            self.speed_n += 1;
+        }
         if self.n < self.size {
             return None;
         }
@@ -62,9 +74,38 @@ impl Block {
         let mean = Signals {
             input: self.input / n,
             output: self.output / n,
+            speed: self.speed / self.speed_n as f64,
         };
         *self = Block::of(self.size);
         Some(mean)
+    }
+}
+
+/// The operating speed the estimate is of: the mean speed of the rows, weighted as the
+/// estimator forgets them (λ per row), m/s.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(super) struct OperatingSpeed {
+    weight: f64,
+    mean: f64,
+}
+
+impl OperatingSpeed {
+    /// One row's speed `u` (m/s; NaN: not measured, left out) with the forgetting `lambda`.
+    fn add(&mut self, u: f64, lambda: f64) {
+        if !u.is_finite() {
+            return;
+        }
+        self.weight = lambda * self.weight + 1.0;
+        self.mean += (u - self.mean) / self.weight;
+    }
+
+    /// The weighted mean speed, m/s (NaN before any row measured it).
+    pub(super) fn mean(&self) -> f64 {
+        if self.weight > 0.0 {
+            self.mean
+        } else {
+            f64::NAN
+        }
     }
 }
 
@@ -116,14 +157,19 @@ pub(super) struct LoopAdapter {
     /// The prior's θ (the offline plant discretised).
     pub theta0: Vec<f64>,
     pub omega: f64,
-    /// The offline plant's continuous parameters (the bounds' centre).
+    /// The offline plant's continuous parameters, at its design point `u0` (m/s).
     pub nominal: Vec<f64>,
+    pub u0: f64,
+    /// The operating speed of the rows the estimate is made of.
+    pub operating: OperatingSpeed,
     xs: Vec<f64>,
     ys: Vec<f64>,
     /// The auxiliary model's outputs (the instruments' outputs), aligned with `ys`.
     ya: Vec<f64>,
     /// The largest |output| measured so far (the auxiliary model's divergence bound).
     largest: f64,
+    /// The newest row's block-mean input, before it is centred (`push`).
+    last_input: f64,
     block: Block,
     pub missing: Missing,
     /// The period's regression rows, for the prediction errors.
@@ -184,10 +230,13 @@ impl LoopAdapter {
             theta0: prior.theta,
             omega,
             nominal: plant.nominal,
+            u0: plant.u0,
+            operating: OperatingSpeed::default(),
             xs: vec![],
             ys: vec![],
             ya: vec![],
             largest: 0.0,
+            last_input: f64::NAN,
             block: Block::of(rate.decimate),
             missing: Missing::default(),
             rows: vec![],
@@ -214,8 +263,15 @@ impl LoopAdapter {
     /// coefficients undetermined while the continuous parameters are known: the test asks
     /// for what the design needs.
     pub(super) fn relative_std_err(&self) -> f64 {
+        self.relative_std_errs().into_iter().fold(0.0, f64::max)
+    }
+
+    /// Each continuous parameter's relative standard error σ_c/|c_offline|, in the order of
+    /// the parameter names (see [`LoopAdapter::relative_std_err`]; infinite when unknown).
+    pub(super) fn relative_std_errs(&self) -> Vec<f64> {
+        let unknown = vec![f64::INFINITY; self.nominal.len()];
         let Some((_, grad)) = continuous_gradient(&self.arx, &self.theta0, self.rate.h) else {
-            return f64::INFINITY;
+            return unknown;
         };
         let n = self.est.len();
         let nd = n - usize::from(self.arx.offset);
@@ -236,7 +292,7 @@ impl LoopAdapter {
             identity + d[a] * rd(a, b) * d[b]
         });
         let Some(chol) = m.cholesky() else {
-            return f64::INFINITY;
+            return unknown;
         };
         // `nominal` is in the order of the parameter names: [K, T] or [K, a1, a2].
         self.lp
@@ -252,7 +308,7 @@ impl LoopAdapter {
                     f64::INFINITY
                 }
             })
-            .fold(0.0, f64::max)
+            .collect()
     }
 
     /// The current estimate's continuous parameters in the order of the parameter names
@@ -272,7 +328,11 @@ impl LoopAdapter {
             Adapted::Pitch => (s.elevator, s.theta),
             Adapted::Heading => (s.rudder, s.r),
         };
-        Signals { input, output }
+        Signals {
+            input,
+            output,
+            speed: s.u,
+        }
     }
 
     /// What `signals` reads, for the decisions.
@@ -321,11 +381,14 @@ impl LoopAdapter {
         };
         let (x, y) = (mean.input, mean.output);
         self.push(x, y);
-        // Row k: y[k+1] from the outputs up to k and the inputs up to k; the instruments are
-        // the auxiliary regressors of row k − na + 1 with the inputs one sample later: the
-        // auxiliary outputs up to k − na + 1 come from the inputs up to k − na, the inputs
-        // from k − na back, none of them touched by the noise of y[k+1−na] … y[k+1].
-        let lag = self.arx.na.saturating_sub(1);
+        self.operating.add(mean.speed, self.lambda);
+        // Row k: y[k+1] from the outputs up to k and the centred inputs up to k (x'[k] holds
+        // the block means x[k] and x[k+1]: `push`); the instruments are the auxiliary
+        // regressors of row k − na with the inputs one sample later: the auxiliary outputs up
+        // to k − na come from the centred inputs up to k − na − 1 (block means up to k − na),
+        // the inputs from x'[k − na − 1] back, none of them touched by the noise of
+        // y[k+1−na] … y[k+1].
+        let lag = self.arx.na;
         if self.xs.len() < self.window() {
             return;
         }
@@ -356,18 +419,29 @@ impl LoopAdapter {
     }
 
     /// The samples a row and its instruments need: the model's order, one for the target,
-    /// one for the instruments' later input, `na − 1` for their lag.
+    /// one for the instruments' later input, `na` for their lag.
     fn window(&self) -> usize {
         let a = &self.arx;
-        a.na.max(a.nb + a.delay) + 2 + a.na.saturating_sub(1)
+        a.na.max(a.nb + a.delay) + 2 + a.na
     }
 
     /// Appends a 5 Hz sample, and the auxiliary model's output for it (the running estimate
     /// one step on from its own past outputs and the measured inputs; restarted from the
     /// measured output when it is not finite or 10 times the largest measured one), keeping
     /// the windows the regressors need.
+    ///
+    /// The input of the interval from row k to k + 1 is centred on it: x'[k] = (x[k] +
+    /// x[k+1])/2 of the block means, set when x[k+1] comes (the newest input is held as it
+    /// came until then, and no row reads it before). The ARX model (6.1) holds its input over
+    /// that interval; the block mean x[k] is centred h/2 before its start, and a first-order
+    /// fit on an input that lags the output by δ finds T − δ (K/(1 + sT)·e^{sδ} ≈ K/(1 + s(T −
+    /// δ))): 0.1 s of the speed plant's 1.97 s at 5 Hz (docs/method.md §6.1).
     fn push(&mut self, x: f64, y: f64) {
         self.largest = self.largest.max(y.abs());
+        if let Some(last) = self.xs.last_mut() {
+            *last = 0.5 * (self.last_input + x);
+        }
+        self.last_input = x;
         let ord = self.arx.na.max(self.arx.nb + self.arx.delay);
         let aux = if self.ys.len() >= ord.max(1) {
             let k = self.ys.len() - 1;
@@ -486,10 +560,13 @@ mod tests {
             theta0,
             omega: 0.3,
             nominal: vec![k0, t0],
+            u0: 1.5,
+            operating: OperatingSpeed::default(),
             xs: vec![],
             ys: vec![],
             ya: vec![],
             largest: 0.0,
+            last_input: f64::NAN,
             block: Block::of(rate.decimate),
             missing: Missing::default(),
             rows: vec![],
@@ -628,14 +705,29 @@ mod tests {
     #[test]
     fn a_block_of_four_samples_makes_one_row_of_their_means() {
         let mut b = Block::of(4);
-        let s = |v: f64| Signals {
+        let s = |v: f64, speed: f64| Signals {
             input: v,
             output: 10.0 * v,
+            speed,
         };
-        assert_eq!(b.add(s(1.0)), None);
-        assert_eq!(b.add(s(2.0)), None);
-        assert_eq!(b.add(s(3.0)), None);
-        assert_eq!(b.add(s(6.0)), Some(s(3.0)));
+        assert_eq!(b.add(s(1.0, 1.0)), None);
+        assert_eq!(b.add(s(2.0, f64::NAN)), None);
+        assert_eq!(b.add(s(3.0, 1.5)), None);
+        // The speed's mean is over the samples that measured it: (1 + 1.5 + 2)/3.
+        assert_eq!(b.add(s(6.0, 2.0)), Some(s(3.0, 1.5)));
         assert_eq!(b, Block::of(4));
+    }
+
+    /// The operating speed against the weighted mean written out: rows 1, 2, 4 m/s with
+    /// λ = 0.5 weigh 0.25, 0.5, 1; a row without a speed changes nothing.
+    #[test]
+    fn the_operating_speed_is_the_mean_weighted_as_the_estimator_forgets() {
+        let mut op = OperatingSpeed::default();
+        assert!(op.mean().is_nan());
+        for u in [1.0, 2.0, f64::NAN, 4.0] {
+            op.add(u, 0.5);
+        }
+        let expected = (0.25 * 1.0 + 0.5 * 2.0 + 4.0) / 1.75;
+        assert!((op.mean() - expected).abs() < 1e-12, "{}", op.mean());
     }
 }

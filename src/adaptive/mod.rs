@@ -166,7 +166,7 @@ impl Adapter {
             reason: String::new(),
             relative_std_err: l.relative_std_err(),
             prediction_error_ratio: f64::NAN,
-            parameter_names: l.lp.parameter_names(),
+            parameter_names: l.lp.decision_names(),
             parameters: vec![],
             gains: *self.current.loop_gains(l.lp.key()),
             gain_margin_db: f64::NAN,

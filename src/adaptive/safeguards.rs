@@ -3,7 +3,7 @@
 //! and the margins the rate-limited set must keep.
 
 use super::estimator::LoopAdapter;
-use super::model::{project, with_plant, Adapted, Projected};
+use super::model::{changed, project, with_plant, Adapted, Changed, OperatingMap, Projected};
 use super::Adapter;
 use crate::base::Loop;
 use crate::control::laws::Law;
@@ -67,9 +67,21 @@ impl Adapter {
         let l = &self.loops[i];
         let key = l.lp.key();
         self.may_redesign(l, d.relative_std_err)?;
-        let projected = self.projected(l, &d.parameter_names)?;
-        d.parameters = projected.values.clone();
-        let plants = with_plant(&self.tuned.plants, l.lp, &projected.values);
+        let DesignPlant {
+            projected,
+            map,
+            at_u0,
+        } = self.design_plant(l)?;
+        let change = changed(
+            &at_u0,
+            &l.nominal,
+            &l.relative_std_errs(),
+            self.cfg.min_change_sigma,
+            &l.lp.parameter_names(),
+        );
+        let at_u0 = change.values.clone();
+        d.parameters = [projected.values.as_slice(), &[l.operating.mean()], &at_u0].concat();
+        let plants = with_plant(&self.tuned.plants, l.lp, &at_u0);
         let designed = design_at(&plants, &self.tuned.spec, &self.current, key, l.omega)
             .map_err(|e| format!("the redesign failed: {e}"))?;
         let limited = rate_limited(
@@ -80,10 +92,14 @@ impl Adapter {
         let mut set = self.current.clone();
         *set.loop_gains_mut(key) = limited.gains;
         let kept = self.margins_kept(l.lp, &plants, &designed, &set, d)?;
-        let mut notes = vec![format!(
-            "redesigned at ω = {:.3} rad/s (the offline design's)",
-            l.omega
-        )];
+        let mut notes = vec![
+            format!(
+                "redesigned at ω = {:.3} rad/s (the offline design's)",
+                l.omega
+            ),
+            map.note(l.lp),
+        ];
+        notes.extend(self.unchanged(&change));
         notes.extend(kept.iter().filter_map(|k| k.note.clone()));
         notes.extend(self.adjustments(&projected, limited.limited));
         d.reason = notes.join("; ");
@@ -117,16 +133,33 @@ impl Adapter {
         Ok(())
     }
 
-    /// Safeguard 2: the estimate's stable continuous counterpart, projected into ±
-    /// `bound_fraction` of the offline plant (signs fixed).
-    fn projected(&self, l: &LoopAdapter, names: &[String]) -> Result<Projected, String> {
+    /// Safeguard 2 and the plant the redesign is on: the estimate's stable continuous
+    /// counterpart at the operating speed flown, projected into ±`bound_fraction` of the
+    /// offline plant's prediction there (signs fixed), then moved to the design point u0 by the
+    /// offline nonlinear model (docs/method.md §6.1; unmapped where there is none).
+    fn design_plant(&self, l: &LoopAdapter) -> Result<DesignPlant, String> {
         let raw = l.continuous_estimate().ok_or_else(|| {
             format!(
                 "the {} estimate has no stable continuous counterpart",
                 l.lp.name()
             )
         })?;
-        Ok(project(&raw, &l.nominal, self.cfg.bound_fraction, names))
+        let map = OperatingMap::of(
+            &self.tuned.plants.nonlinear,
+            l.lp,
+            l.operating.mean(),
+            l.u0,
+            &l.nominal,
+        );
+        let centre = map.to_operating(&l.nominal);
+        let names = l.lp.parameter_names();
+        let projected = project(&raw, &centre, self.cfg.bound_fraction, &names);
+        let at_u0 = map.to_design(&projected.values);
+        Ok(DesignPlant {
+            projected,
+            map,
+            at_u0,
+        })
     }
 
     /// Safeguard 4: the rate-limited `set` keeps the spec's margins on the estimated `plants`,
@@ -219,6 +252,17 @@ impl Adapter {
         m.gain_margin_db >= a.min_gain_margin_db && m.phase_margin_deg >= a.min_phase_margin_deg
     }
 
+    /// The note of the parameters kept at the offline plant's by the test for a change.
+    fn unchanged(&self, change: &Changed) -> Option<String> {
+        (!change.kept.is_empty()).then(|| {
+            format!(
+                "no change in {} (within {:.1} standard errors of the offline plant): kept",
+                change.kept.join(", "),
+                self.cfg.min_change_sigma
+            )
+        })
+    }
+
     /// The notes of what the safeguards 2 and 3 changed: the parameters projected, the rate
     /// limit acting.
     fn adjustments(&self, projected: &Projected, limited: bool) -> Vec<String> {
@@ -238,6 +282,16 @@ impl Adapter {
         }
         notes
     }
+}
+
+/// The plant a redesign is on: the estimate at the operating point projected into its bounds,
+/// the map to the design point, and the plant it gives there (the parameters in the order of
+/// [`Adapted::parameter_names`]).
+#[derive(Debug, Clone, PartialEq)]
+struct DesignPlant {
+    projected: Projected,
+    map: OperatingMap,
+    at_u0: Vec<f64>,
 }
 
 /// How one checked loop kept its margins: the note when it was excused, and its floor then

@@ -93,7 +93,7 @@ pub struct RecordArgs {
     #[arg(long)]
     dither: bool,
     /// The adaptive controller's settings (TOML: period_s, lambda, max_relative_std_err,
-    /// bound_fraction, max_gain_change, revert_ratio, loops, estimator = "iv" | "rls")
+    /// bound_fraction, min_change_sigma, max_gain_change, revert_ratio, loops, estimator = "iv" | "rls")
     #[arg(long, value_name = "FILE", requires = "adaptive")]
     adaptive_config: Option<PathBuf>,
     /// The design spec (TOML) the adaptive controller redesigns to: the file `fit` took for the

@@ -57,7 +57,9 @@ pub struct Decision {
     pub relative_std_err: f64,
     /// The probation's prediction-error variance over the one at the last update (NaN: none).
     pub prediction_error_ratio: f64,
-    /// The continuous estimates (projected): speed and heading `K`, `T`; pitch `K`, `a1`, `a2`.
+    /// The continuous estimates at the operating point flown (projected into the bounds):
+    /// speed and heading `K`, `T`; pitch `K`, `a1`, `a2`; then `u`, that operating speed (m/s),
+    /// and the plant the redesign is on, moved to the design point u0 (`K at u0`, …).
     pub parameter_names: Vec<String>,
     pub parameters: Vec<f64>,
     /// The loop's gains flown after the decision.
