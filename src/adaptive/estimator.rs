@@ -702,6 +702,45 @@ mod tests {
             .starts_with("prediction error 2.0×"));
     }
 
+    /// The centred input against an exactly integrated plant: K/(1 + sT), K = 0.4, T = 2 s,
+    /// driven at 20 Hz through a 0.5 s lag by a square wave (period 30 s) and sampled without
+    /// noise; after 20 minutes the estimate's T is within 1 % of 2 s and K within 0.5 %. With the
+    /// block means as they come (the input h/2 late) T came out 1.932 s, K 0.394.
+    #[test]
+    fn the_centred_input_recovers_the_time_constant_of_a_smooth_input() {
+        let (k, t, lag, dt) = (0.4, 2.0, 0.5, 0.05);
+        let mut l = heading(0.5, 3.0, 1e-6, OnlineEstimator::Iv);
+        let (mut x, mut y) = (0.0f64, 0.0f64);
+        // Exact discretisation over each control step (the input's lag, then the plant, each
+        // first order; x held over the 1 ms sub-steps).
+        let sub = 50;
+        let h = dt / sub as f64;
+        for i in 0..(20 * 60 * 20) {
+            let cmd = if (i as f64 * dt / 15.0) as u64 % 2 == 0 {
+                0.02
+            } else {
+                -0.02
+            };
+            for _ in 0..sub {
+                x += (cmd - x) * (1.0 - (-h / lag).exp());
+                y += (k * x - y) * (1.0 - (-h / t).exp());
+            }
+            l.observe(&Sample {
+                u: 1.5,
+                theta: 0.0,
+                r: y,
+                rpm_cmd: 0.0,
+                rpm: 0.0,
+                elevator: 0.0,
+                rudder: x,
+            });
+        }
+        let c = l.continuous_estimate().expect("an estimate");
+        println!("K {:.4}, T {:.3} s", c[0], c[1]);
+        assert!((c[1] / t - 1.0).abs() < 0.01, "T {:.3} s", c[1]);
+        assert!((c[0] / k - 1.0).abs() < 0.005, "K {:.4}", c[0]);
+    }
+
     #[test]
     fn a_block_of_four_samples_makes_one_row_of_their_means() {
         let mut b = Block::of(4);

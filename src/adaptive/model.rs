@@ -97,7 +97,7 @@ impl Adapted {
     }
 
     /// The names of a decision's parameters: the estimate at the operating point (projected),
-    /// the operating speed `u` (m/s), and the plant the redesign is on, at u0.
+    /// the operating speed `u` (m/s), and the estimate moved to u0.
     pub(super) fn decision_names(self) -> Vec<String> {
         let names = self.parameter_names();
         let at_u0 = names.iter().map(|n| format!("{n} at u0"));

@@ -79,9 +79,8 @@ impl Adapter {
             self.cfg.min_change_sigma,
             &l.lp.parameter_names(),
         );
-        let at_u0 = change.values.clone();
         d.parameters = [projected.values.as_slice(), &[l.operating.mean()], &at_u0].concat();
-        let plants = with_plant(&self.tuned.plants, l.lp, &at_u0);
+        let plants = with_plant(&self.tuned.plants, l.lp, &change.values);
         let designed = design_at(&plants, &self.tuned.spec, &self.current, key, l.omega)
             .map_err(|e| format!("the redesign failed: {e}"))?;
         let limited = rate_limited(

@@ -59,7 +59,8 @@ pub struct Decision {
     pub prediction_error_ratio: f64,
     /// The continuous estimates at the operating point flown (projected into the bounds):
     /// speed and heading `K`, `T`; pitch `K`, `a1`, `a2`; then `u`, that operating speed (m/s),
-    /// and the plant the redesign is on, moved to the design point u0 (`K at u0`, …).
+    /// and the estimate moved to the design point u0 (`K at u0`, …; the redesign is on it, with
+    /// the parameters the test for a change kept at the offline plant's, as `reason` says).
     pub parameter_names: Vec<String>,
     pub parameters: Vec<f64>,
     /// The loop's gains flown after the decision.

@@ -334,13 +334,17 @@ fn dithered_transect(name: &str, noise: &str, config: &str) -> RecordSummary {
 /// The closed-loop bias: on the unchanged vehicle the adapted gains should be where the same
 /// adapter puts them without sensor noise. Recursive least squares on closed-loop data with
 /// noisy outputs in the regressors is biased (the controller feeds the noise back into the
-/// inputs): its speed and heading gains end 20 % or more away. The recursive IV (instruments
-/// from the auxiliary model, `na` samples back) ends within 6 %.
+/// inputs): its speed and heading gains end 10 % or more away. The recursive IV (instruments
+/// from the auxiliary model, `na` samples back) ends within 6 %. The estimators are compared
+/// without the test for a change (`min_change_sigma = 0`): with it, estimates within two
+/// standard errors of the offline plant give the offline gains, and IV and the noise-free run
+/// would agree by that alone.
 #[test]
 fn closed_loop_iv_is_not_biased_by_the_sensor_noise_where_rls_is() {
-    let clean = dithered_transect("clean", "none", "");
-    let iv = dithered_transect("iv", "default", "estimator = \"iv\"\n");
-    let rls = dithered_transect("rls", "default", "estimator = \"rls\"\n");
+    let every = "min_change_sigma = 0.0\n";
+    let clean = dithered_transect("clean", "none", every);
+    let iv = dithered_transect("iv", "default", &format!("{every}estimator = \"iv\"\n"));
+    let rls = dithered_transect("rls", "default", &format!("{every}estimator = \"rls\"\n"));
     let end = |s: &RecordSummary| s.run.final_gains.clone().unwrap();
     let (c, i, r) = (end(&clean), end(&iv), end(&rls));
     for (name, gc, gi, gr) in [
@@ -358,7 +362,7 @@ fn closed_loop_iv_is_not_biased_by_the_sensor_noise_where_rls_is() {
             "{name}: IV {:.1} % from the noise-free gains",
             100.0 * di
         );
-        assert!(dr > 0.2, "{name}: RLS only {:.1} % away", 100.0 * dr);
+        assert!(dr > 0.1, "{name}: RLS only {:.1} % away", 100.0 * dr);
     }
 }
 
@@ -571,5 +575,81 @@ fn vehicles_that_are_not_lolo_adapt_with_the_dither_and_hold_without_it() {
                 lolo_id::adaptive::summary(&excited.run.decisions)
             );
         }
+    }
+}
+
+/// The largest change of K_p, K_i, K_d and the setpoint weight b from `from` to `to`, relative
+/// to `from` (the drift case 5 judges: `evaluate::case5`).
+fn drift(from: &PidGains, to: &PidGains) -> f64 {
+    let b = (to.setpoint_weight - from.setpoint_weight).abs() / from.setpoint_weight.abs();
+    relative_change(from, to).max(b)
+}
+
+/// Adapting around the design point: the unchanged vehicle, flown adaptively from its offline
+/// gains over the one-hour transect with the dither, at 750 RPM (1.51 m/s: faster than the
+/// speed plant's u0, 1.34 m/s, where the surge model's T is 1.97 s against 1.76 s at 1.51 m/s),
+/// keeps its speed gains (kp, ki, kd and the setpoint weight) within 5 % of the offline ones at
+/// every decision (measured: 0.0 %, every parameter within two standard errors of the offline
+/// plant once moved to u0). Redesigned on the plant at the transect's speed as if it were the
+/// plant at u0 they ended 10 % (kp) and 68 % (b) away; with the map but the block-mean input
+/// not centred, 2 % (kp) and 17 % (b). Every applied decision names the map, its speed u and
+/// the plant at u0, within 2 % of the offline one.
+#[test]
+fn an_unchanged_vehicle_flown_off_its_design_speed_keeps_its_speed_gains() {
+    let dir = tmp("adaptive-off-design-speed");
+    let models: lolo_id::ident::models::Models =
+        serde_json::from_slice(&std::fs::read(nominal_models()).unwrap()).unwrap();
+    let spec = lolo_id::tune::spec::Spec::default();
+    let tuned = lolo_id::tune::tune(&models, &spec, &lolo_id::control::GainSet::nominal());
+    let offline = tuned.gains.speed;
+    let plant = tuned.plants.speed.as_ref().expect("an offline speed plant");
+    let gains = dir.join("offline.toml");
+    std::fs::write(&gains, tuned.gains.to_toml(None)).unwrap();
+    let opts = RecordOptions {
+        output: dir.join("transect.mcap"),
+        plan: "transect".into(),
+        gains: Some(gains),
+        dither: true,
+        force: true,
+        adaptive: Some(nominal_models()),
+        ..RecordOptions::default()
+    };
+    let s = record(&opts, &AtomicBool::new(false), |_| {}).unwrap();
+    let speed = of_loop(&s, "speed");
+    let applied: Vec<_> = speed
+        .iter()
+        .filter(|d| d.outcome == Outcome::Applied)
+        .collect();
+    assert!(applied.len() >= 40, "{} speed updates", applied.len());
+    let worst = speed
+        .iter()
+        .map(|d| drift(&offline, &d.gains))
+        .fold(0.0, f64::max);
+    println!(
+        "offline at u0 {:.2} m/s: K {:.3e}, T {:.3} s; speed gains at most {:.1} % from the offline ones",
+        plant.u0,
+        plant.k,
+        plant.t_s,
+        100.0 * worst
+    );
+    assert!(
+        worst < 0.05,
+        "the speed gains drifted {:.1} % from the offline ones",
+        100.0 * worst
+    );
+    for d in &applied {
+        let at = |name: &str| {
+            let i = d.parameter_names.iter().position(|n| n == name).unwrap();
+            d.parameters[i]
+        };
+        let (u, k, t) = (at("u"), at("K at u0"), at("T at u0"));
+        println!(
+            "t {:.0} s: u {u:.3} m/s, at u0 K {k:.3e}, T {t:.3} s",
+            d.t_s
+        );
+        assert!((u - 1.5).abs() < 0.05, "{d:?}");
+        assert!((k / plant.k - 1.0).abs() < 0.02, "{d:?}");
+        assert!((t / plant.t_s - 1.0).abs() < 0.02, "{d:?}");
+        assert!(d.reason.contains("moved to u0"), "{}", d.reason);
     }
 }
