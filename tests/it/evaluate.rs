@@ -139,8 +139,8 @@ fn case5_verdict(stdout: &str, scenario: &str, claim: &str) -> Option<bool> {
 /// Case 5's verdicts compare the adaptive gains with the offline ones from before the change
 /// (the nominal ones are beaten even by an adapter that never applies an update): computed
 /// here from case5.csv, each must be the one evaluate prints, and its exit code must say
-/// whether all held. The figures are printed; whether the current adapter meets them is
-/// docs/results.md's to report.
+/// whether all held; and the adapter meets every claim of both scenarios. The figures are
+/// printed and reported in docs/results.md.
 #[test]
 fn case_5_verdicts_compare_the_adaptive_gains_with_the_offline_ones() {
     let e = evaluated();
@@ -204,6 +204,12 @@ fn case_5_verdicts_compare_the_adaptive_gains_with_the_offline_ones() {
             assert!(case5_verdict(&e.stdout, scenario, "does not touch").is_none());
         }
         all_hold &= near && closer && (untouched == 0 || steady);
+        // The adapter meets them (docs/results.md): 1 of the 5 claims held before it adapted
+        // around the design point.
+        assert!(
+            near && closer && (untouched == 0 || steady),
+            "{scenario}: near {near}, closer {closer}, no drift {steady}"
+        );
     }
     let laws_hold = !e
         .stdout
