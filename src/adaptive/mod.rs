@@ -7,7 +7,9 @@
 //!    parameter the design uses known to `max_relative_std_err` (1σ, relative), and no missing
 //!    signal;
 //! 2. the estimate has a stable continuous counterpart, projected into ±`bound_fraction` of
-//!    the offline plant (signs fixed);
+//!    the offline plant's prediction at the operating speed flown (signs fixed), then moved to
+//!    the design point u0 by the offline nonlinear model (docs/method.md §6.1), each parameter
+//!    within `min_change_sigma` standard errors of the offline one taken as the offline one;
 //! 3. each gain moves by at most `max_gain_change` (relative, < 1) per update, the setpoint
 //!    weight alike;
 //! 4. the rate-limited set keeps the spec's margins (gain and phase) on the estimated plant
@@ -18,13 +20,14 @@
 //!    no data to judge it on, the last good set is restored.
 //!
 //! The 5 Hz rows are block means of the control-rate samples: the run loop gives the control
-//! period ([`OnlineTuner::start`]), the block length and the row period h follow from it.
+//! period ([`OnlineTuner::start`]), the block length and the row period h follow from it; each
+//! row's input is centred on the interval it acts over.
 //!
 //! Every decision is a [`Decision`], published on `/lolo_id/adaptive`. The [`Adapter`] is the
 //! simulator's [`OnlineTuner`].
 //!
-//! The parts: `config` (the settings), `model` (the adapted loops, their offline plants, priors
-//! and bounds), `estimator` (one loop's online estimator and probation), `safeguards` (the
+//! The parts: `config` (the settings), `model` (the adapted loops, their offline plants, priors,
+//! the map between the operating point and the design point, and bounds), `estimator` (one loop's online estimator and probation), `safeguards` (the
 //! checks of a redesign), `summary` (the decisions for a person).
 
 mod config;

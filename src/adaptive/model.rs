@@ -100,7 +100,7 @@ impl Adapted {
     /// the operating speed `u` (m/s), and the estimate moved to u0.
     pub(super) fn decision_names(self) -> Vec<String> {
         let names = self.parameter_names();
-        let at_u0 = names.iter().map(|n| format!("{n} at u0"));
+        let at_u0 = names.iter().map(|n| format!("{n}_u0"));
         let mut all = names.clone();
         all.push("u".into());
         all.extend(at_u0);

@@ -59,7 +59,7 @@ pub struct Decision {
     pub prediction_error_ratio: f64,
     /// The continuous estimates at the operating point flown (projected into the bounds):
     /// speed and heading `K`, `T`; pitch `K`, `a1`, `a2`; then `u`, that operating speed (m/s),
-    /// and the estimate moved to the design point u0 (`K at u0`, …; the redesign is on it, with
+    /// and the estimate moved to the design point u0 (`K_u0`, `T_u0`, …; the redesign is on it, with
     /// the parameters the test for a change kept at the offline plant's, as `reason` says).
     pub parameter_names: Vec<String>,
     pub parameters: Vec<f64>,

@@ -642,7 +642,7 @@ fn an_unchanged_vehicle_flown_off_its_design_speed_keeps_its_speed_gains() {
             let i = d.parameter_names.iter().position(|n| n == name).unwrap();
             d.parameters[i]
         };
-        let (u, k, t) = (at("u"), at("K at u0"), at("T at u0"));
+        let (u, k, t) = (at("u"), at("K_u0"), at("T_u0"));
         println!(
             "t {:.0} s: u {u:.3} m/s, at u0 K {k:.3e}, T {t:.3} s",
             d.t_s

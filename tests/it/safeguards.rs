@@ -81,7 +81,7 @@ fn a_one_propeller_vehicle_adapts_its_speed_loop_on_the_offline_models_signals()
     // The adapter fits the first-order K/(1 + sT); where the data chose the second-order speed
     // model offline, T0 is its first-order equivalent T1 + T2 − T3, which a first-order fit over
     // the first minutes of data (the transect's settling from the initial state) need not meet:
-    // measured 1.69 s and 1.78 s against 1.98 s at 45 s and 90 s, 1.84–1.94 s from 135 s on.
+    // measured 1.84 s and 1.90 s against 1.98 s at 45 s and 90 s, 1.96–2.06 s from 135 s on.
     // K, the gain the half propeller speed doubled, is held on every update.
     for d in &applied {
         let (k, t) = (d.parameters[0], d.parameters[1]);
