@@ -71,14 +71,8 @@ impl Adapter {
             projected,
             map,
             at_u0,
+            change,
         } = self.design_plant(l)?;
-        let change = changed(
-            &at_u0,
-            &l.nominal,
-            &l.relative_std_errs(),
-            self.cfg.min_change_sigma,
-            &l.lp.parameter_names(),
-        );
         d.parameters = [projected.values.as_slice(), &[l.operating.mean()], &at_u0].concat();
         let plants = with_plant(&self.tuned.plants, l.lp, &change.values);
         let designed = design_at(&plants, &self.tuned.spec, &self.current, key, l.omega)
@@ -134,8 +128,9 @@ impl Adapter {
 
     /// Safeguard 2 and the plant the redesign is on: the estimate's stable continuous
     /// counterpart at the operating speed flown, projected into ±`bound_fraction` of the
-    /// offline plant's prediction there (signs fixed), then moved to the design point u0 by the
-    /// offline nonlinear model (docs/method.md §6.1; unmapped where there is none).
+    /// offline plant's prediction there (signs fixed), moved to the design point u0 by the
+    /// offline nonlinear model (docs/method.md §6.1; unmapped where there is none), and put to
+    /// the test for a change.
     fn design_plant(&self, l: &LoopAdapter) -> Result<DesignPlant, String> {
         let raw = l.continuous_estimate().ok_or_else(|| {
             format!(
@@ -154,10 +149,18 @@ impl Adapter {
         let names = l.lp.parameter_names();
         let projected = project(&raw, &centre, self.cfg.bound_fraction, &names);
         let at_u0 = map.to_design(&projected.values);
+        let change = changed(
+            &at_u0,
+            &l.nominal,
+            &l.relative_std_errs(),
+            self.cfg.min_change_sigma,
+            &names,
+        );
         Ok(DesignPlant {
             projected,
             map,
             at_u0,
+            change,
         })
     }
 
@@ -284,13 +287,14 @@ impl Adapter {
 }
 
 /// The plant a redesign is on: the estimate at the operating point projected into its bounds,
-/// the map to the design point, and the plant it gives there (the parameters in the order of
-/// [`Adapted::parameter_names`]).
+/// the map to the design point, the estimate moved there, and the plant after the test for a
+/// change (the parameters in the order of [`Adapted::parameter_names`]).
 #[derive(Debug, Clone, PartialEq)]
 struct DesignPlant {
     projected: Projected,
     map: OperatingMap,
     at_u0: Vec<f64>,
+    change: Changed,
 }
 
 /// How one checked loop kept its margins: the note when it was excused, and its floor then
