@@ -314,9 +314,14 @@ fn verdicts(c: &Case5, what: &str, rows: &[Case5Row]) -> Vec<Finding> {
 
 /// Flies the transect adaptively (dither on) from the offline gains: the gains the adapter
 /// flew [`AFTER_CHANGE_S`] after the change at `change_s`, and the updates it applied in
-/// between.
+/// between. The adapter redesigns to the spec that designed the offline gains (evaluate's),
+/// written beside the log as `<scenario>.spec.toml`.
 fn adaptive_gains(c: &Case5, dir: &Path, seed: u64, change_s: f64) -> anyhow::Result<Adapted> {
+    let spec = dir.join(format!("{}.spec.toml", c.scenario));
+    let text = toml::to_string(&c.before.tuned.spec).context("writing the design spec")?;
+    crate::base::write_atomic(&spec, text.as_bytes())?;
     let opts = RecordOptions {
+        spec: Some(spec),
         output: dir.join(format!("{}.adaptive.mcap", c.scenario)),
         scenario: c.scenario.into(),
         plan: "transect".into(),

@@ -17,6 +17,7 @@ struct Evaluated {
     stderr: String,
     cases: Vec<Row>,
     case5: Vec<Row>,
+    dir: std::path::PathBuf,
 }
 
 fn csv_rows(path: &std::path::Path) -> Vec<Row> {
@@ -47,6 +48,7 @@ fn evaluated() -> &'static Evaluated {
             stderr: String::from_utf8_lossy(&out.stderr).into(),
             cases: csv_rows(&dir.join("evaluate.csv")),
             case5: csv_rows(&dir.join("case5.csv")),
+            dir,
         }
     })
 }
@@ -224,4 +226,26 @@ fn case_5_verdicts_compare_the_adaptive_gains_with_the_offline_ones() {
         2
     };
     assert_eq!(e.code, Some(expected), "evaluate's exit code\n{}", e.stdout);
+}
+
+/// Case 5's adapter redesigns to the spec that designed the offline gains it starts from
+/// (evaluate's, written beside the log), not the default one: each adaptive log's `adaptive`
+/// metadata names that file and holds its TOML.
+#[test]
+fn case_5_adapts_to_the_spec_of_the_offline_design() {
+    let e = evaluated();
+    for scenario in ["case5-payload-release", "case5-fin-loss"] {
+        let log = e.dir.join(format!("{scenario}.adaptive.mcap"));
+        let meta = lolo_id::log::reader::McapLog::open(&log)
+            .unwrap_or_else(|err| panic!("{}: {err}", log.display()))
+            .metadata()
+            .unwrap();
+        let adaptive = &meta.iter().find(|(n, _)| n == "adaptive").unwrap().1;
+        let file = e.dir.join(format!("{scenario}.spec.toml"));
+        assert_eq!(adaptive["spec"], file.display().to_string(), "{scenario}");
+        let flown: toml::Value = toml::from_str(&adaptive["spec_toml"]).unwrap();
+        let written: toml::Value =
+            toml::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+        assert_eq!(flown, written, "{scenario}");
+    }
 }
