@@ -23,14 +23,17 @@ pub struct LawsDesign {
 }
 
 /// Writes the schedule and the heading allocation into `gains`: they depend on the plants
-/// only, and the loops' designs (their ω choice) are checked with them in place.
+/// only, and the loops' designs (their ω choice) are checked with them in place. `law_u0` is
+/// the design speed of the pitch or yaw model a linearising law would use (m/s), the fin loops'
+/// design speed where neither has a linear plant.
 pub fn design_schedule_and_allocation(
     plants: &Plants,
     spec: &Spec,
+    law_u0: Option<f64>,
     gains: &mut GainSet,
 ) -> LawsDesign {
     let mut notes = Vec::new();
-    gains.schedule = schedule(plants, spec, &mut notes);
+    gains.schedule = schedule(plants, spec, law_u0, &mut notes);
     gains.heading_allocation = allocation(plants, spec, &mut notes);
     LawsDesign { notes }
 }
@@ -98,13 +101,19 @@ fn param(m: &Option<Named>, name: &str) -> Option<f64> {
 }
 
 /// The fin loops' design speed and the range the schedule follows (the log's speed range).
-fn schedule(plants: &Plants, spec: &Spec, notes: &mut Vec<String>) -> Option<Schedule> {
+fn schedule(
+    plants: &Plants,
+    spec: &Spec,
+    law_u0: Option<f64>,
+    notes: &mut Vec<String>,
+) -> Option<Schedule> {
     let u0 = plants
         .pitch
         .as_ref()
         .map(|p| p.u0)
         .or_else(|_| plants.heading.as_ref().map(|h| h.u0))
-        .ok()?;
+        .ok()
+        .or(law_u0)?;
     let Some([lo, hi]) = plants
         .speed_range_m_s
         .filter(|[lo, hi]| *lo > 0.05 && hi > lo)

@@ -623,7 +623,11 @@ pub fn tune(models: &Models, spec: &Spec, base: &GainSet) -> TuneResult {
         surge_law: &surge_law,
     };
     let mut with_laws = base.clone();
-    let mut laws = laws::design_schedule_and_allocation(&plants, spec, &mut with_laws);
+    let law_u0 = pitch_law
+        .as_ref()
+        .map(|p| p.u0)
+        .or(yaw_law.as_ref().map(|y| y.u0));
+    let mut laws = laws::design_schedule_and_allocation(&plants, spec, law_u0.ok(), &mut with_laws);
     let (mut loops, mut gains) = design_loops(&cx, &with_laws);
     gains.name = format!("lolo-id tune of {}", models.source);
     laws::design_linearising(&plants, spec, &loops, &mut gains, &mut laws);

@@ -52,6 +52,12 @@ fn a_failed_linear_pitch_model_takes_the_pitch_law_and_depth_cascades_over_it() 
         "only the refused loop is absent"
     );
     assert_eq!(g.pitch.law, Law::FeedbackLinearised);
+    // The depth loop over the law is scheduled (× u0/u) at the law's design speed.
+    let s = g.schedule.expect("a gain schedule");
+    assert!(
+        (s.design_speed_m_s - law_u0(&json)).abs() < 1e-9 && stdout.contains("schedule on"),
+        "{s:?}\n{stdout}"
+    );
     let law = g
         .feedback_linearisation
         .pitch
@@ -172,4 +178,9 @@ fn json_loop(json: &serde_json::Value, name: &str) -> serde_json::Value {
         .find(|l| l["name"] == name)
         .unwrap_or_else(|| panic!("no loop {name} in gains.json"))
         .clone()
+}
+
+/// The pitch law's design speed as gains.json's pitch loop gives it (its step's u0), m/s.
+fn law_u0(json: &serde_json::Value) -> f64 {
+    json_loop(json, "pitch")["step"]["u0"].as_f64().unwrap()
 }
