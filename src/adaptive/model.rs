@@ -7,7 +7,7 @@ use crate::base::Loop;
 use crate::ident::estimate::loop_structures;
 use crate::ident::linear::{heading_from_yaw, pitch_from_nonlinear, speed_from_surge};
 use crate::ident::structures::Arx;
-use crate::tune::plants::{Nonlinear, Plants};
+use crate::tune::plants::{Nonlinear, Plants, SecondOrder};
 
 /// The period of the offline loop models' rows, s (5 Hz: docs/method.md §3.3).
 pub(super) const MODEL_PERIOD_S: f64 = 0.2;
@@ -433,12 +433,21 @@ pub(super) fn changed(
     Changed { values, kept }
 }
 
-/// The plants with one loop's plant replaced by the continuous parameters `c`.
+/// The plants with one loop's plant replaced by the continuous parameters `c`. Where the offline
+/// plant is second order, the adapter's first-order T is its equivalent T1 + T2 − T3: the
+/// second-order model's time constants are scaled by T/T0 (its shape kept), so the margins,
+/// which use the full model, see the estimated plant and not the offline one with a new gain.
 pub(super) fn with_plant(plants: &Plants, lp: Adapted, c: &[f64]) -> Plants {
     let mut p = plants.clone();
+    let rescaled = |so: &mut Option<SecondOrder>, t0: f64, t: f64| {
+        if let Some(m) = so.as_mut() {
+            *m = m.scaled(t / t0);
+        }
+    };
     match lp {
         Adapted::Speed => {
             if let Ok(s) = p.speed.as_mut() {
+                rescaled(&mut s.second_order, s.t_s, c[1]);
                 s.k = c[0];
                 s.t_s = c[1];
             }
@@ -450,6 +459,7 @@ pub(super) fn with_plant(plants: &Plants, lp: Adapted, c: &[f64]) -> Plants {
         }
         Adapted::Heading => {
             if let Ok(s) = p.heading.as_mut() {
+                rescaled(&mut s.second_order, s.t_s, c[1]);
                 s.k = c[0];
                 s.t_s = c[1];
             }
@@ -461,6 +471,45 @@ pub(super) fn with_plant(plants: &Plants, lp: Adapted, c: &[f64]) -> Plants {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Where the offline speed plant is second order, an estimate's T (the first-order
+    /// equivalent T1 + T2 − T3 the adapter fits) rescales T1, T2, T3 by T/T0: the plant the
+    /// margins see is K·G0(s·T/T0), the offline shape on a stretched time axis, compared at three
+    /// frequencies with the offline model evaluated there; before, it was K·G0(s), the offline
+    /// dynamics with only the new gain.
+    #[test]
+    fn an_estimate_put_into_a_second_order_plant_rescales_its_time_constants() {
+        use crate::tune::margins::C;
+        let so = SecondOrder {
+            t1_s: 1.6,
+            t2_s: 0.6,
+            t3_s: 0.25,
+        };
+        let t0 = so.t1_s + so.t2_s - so.t3_s;
+        let plants: Plants = serde_json::from_value(serde_json::json!({
+            "speed": {"Ok": {
+                "k": 2.1e-3, "t_s": t0, "u0": 1.34, "n0_rpm": 640.0,
+                "includes_propeller": true, "lag_s": null, "second_order": so,
+                "from": {"model": "speed_linear", "estimator": "IV", "heldout_fit": 91.8}
+            }},
+            "pitch": {"Err": "-"}, "heading": {"Err": "-"}, "propeller": {"Err": "-"},
+            "elevator": {"Err": "-"}, "rudder": {"Err": "-"},
+            "limits": {"max_rpm": 1000.0, "min_rpm": -1000.0, "fin_limit_rad": 0.35,
+                       "fin_rate_rad_s": null, "sources": [], "guessed": []},
+            "speed_range_m_s": null,
+            "nonlinear": {"surge": null, "pitch": null, "yaw": null, "heave": null}
+        }))
+        .unwrap();
+        let (k, t) = (1.9e-3, 1.5);
+        let s = with_plant(&plants, Adapted::Speed, &[k, t]).speed.unwrap();
+        let m = s.second_order.unwrap();
+        assert!((m.t1_s + m.t2_s - m.t3_s - t).abs() < 1e-12, "{m:?}");
+        for w in [0.1, 0.5, 2.0] {
+            let jw = C::new(0.0, w);
+            let want = so.tf(jw * (t / t0)) * k;
+            assert!((s.tf(jw) - want).norm() < 1e-12 * want.norm(), "ω {w}");
+        }
+    }
 
     #[test]
     fn rows_are_as_near_5_hz_as_the_control_rate_allows() {

@@ -66,6 +66,16 @@ pub struct SecondOrder {
 }
 
 impl SecondOrder {
+    /// The model with every time constant × `ratio`: the same shape on a time axis stretched by
+    /// `ratio`, G(ratio·s), so its first-order equivalent T1 + T2 − T3 is `ratio` times as long.
+    pub fn scaled(&self, ratio: f64) -> SecondOrder {
+        SecondOrder {
+            t1_s: self.t1_s * ratio,
+            t2_s: self.t2_s * ratio,
+            t3_s: self.t3_s * ratio,
+        }
+    }
+
     /// The model's T1, T2, T3 where the estimate is of the second-order form.
     fn of(r: &EstimatorResult) -> Option<SecondOrder> {
         Some(SecondOrder {
