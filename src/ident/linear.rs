@@ -93,7 +93,12 @@ pub fn speed_from_surge(p: &Named, u0: f64) -> Option<(f64, f64, f64)> {
 /// Pitch loop from the pitch model at u0 (sin θ ≈ θ, q ≈ 0): a2 = −1/θ3, a1 = θ1/θ3,
 /// K = −θ4u0²/θ3.
 pub fn pitch_from_nonlinear(p: &Named, u0: f64) -> Option<(f64, f64, f64)> {
-    let (t1, t3, t4) = (th(p, "th1"), th(p, "th3"), th(p, "th4"));
+    pitch_from_terms(th(p, "th1"), th(p, "th3"), th(p, "th4"), u0)
+}
+
+/// [`pitch_from_nonlinear`] from the terms themselves: (K, a1, a2), None without a restoring
+/// moment (θ3 ≥ 0).
+pub fn pitch_from_terms(t1: f64, t3: f64, t4: f64, u0: f64) -> Option<(f64, f64, f64)> {
     if !(t3 < 0.0) {
         return None;
     }

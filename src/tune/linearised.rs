@@ -48,12 +48,7 @@ pub fn yaw_law_plant(
 ) -> Result<YawLawPlant, String> {
     let (r, from) = plants::law_model(models, "yaw", Loop::Heading, &["th3"], spec)?;
     let th = |n: &str| r.value(n).filter(|v| v.is_finite()).unwrap_or(0.0);
-    let u0 = models
-        .get("heading_linear")
-        .and_then(|m| m.operating_speed_m_s)
-        .or(speed_u0)
-        .filter(|u| *u > 0.05)
-        .ok_or("the yaw model's operating speed is unknown")?;
+    let u0 = plants::law_speed(models, "heading_linear", speed_u0, "yaw")?;
     Ok(YawLawPlant {
         th1: th("th1"),
         th2: th("th2"),

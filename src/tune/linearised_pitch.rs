@@ -14,6 +14,7 @@ use super::{Ctx, LoopDesign};
 use crate::base::Loop;
 use crate::control::laws::{Law, PitchLinearising};
 use crate::control::GainSet;
+use crate::ident::linear::pitch_from_terms;
 use crate::ident::models::Models;
 use crate::sim::steps::StepTest;
 
@@ -40,12 +41,18 @@ impl PitchLawPlant {
     }
 
     /// The model linearised at θ = q = 0: θ̈ = θ1·θ̇ + θ3·θ + B·δe, i.e. B/(s² − θ1·s − θ3) =
-    /// K/(1 + a1·s + a2·s²) with K = −B/θ3, a1 = θ1/θ3, a2 = −1/θ3 (θ3 < 0).
+    /// K/(1 + a1·s + a2·s²) with K = −B/θ3, a1 = θ1/θ3, a2 = −1/θ3 (`pitch_from_terms`; θ3 < 0
+    /// is checked where the plant is made).
     pub fn linearised(&self) -> PitchPlant {
+        let (k, a1, a2) = pitch_from_terms(self.th1, self.th3, self.th4, self.u0).unwrap_or((
+            f64::NAN,
+            f64::NAN,
+            f64::NAN,
+        ));
         PitchPlant {
-            k: -self.authority() / self.th3,
-            a1: self.th1 / self.th3,
-            a2: -1.0 / self.th3,
+            k,
+            a1,
+            a2,
             u0: self.u0,
             from: self.from.clone(),
         }
@@ -62,12 +69,7 @@ pub fn pitch_law_plant(
 ) -> Result<PitchLawPlant, String> {
     let (r, from) = plants::law_model(models, "pitch", Loop::Pitch, &["th4"], spec)?;
     let th = |n: &str| r.value(n).filter(|v| v.is_finite()).unwrap_or(0.0);
-    let u0 = models
-        .get("pitch_linear")
-        .and_then(|m| m.operating_speed_m_s)
-        .or(speed_u0)
-        .filter(|u| *u > 0.05)
-        .ok_or("the pitch model's operating speed is unknown")?;
+    let u0 = plants::law_speed(models, "pitch_linear", speed_u0, "pitch")?;
     let th3 = th("th3");
     if !(th3 < 0.0) {
         return Err(format!(

@@ -48,11 +48,7 @@ pub fn surge_law_plant(models: &Models, spec: &Spec) -> Result<SurgeLawPlant, St
     let (r, from) = plants::law_model(models, "surge", Loop::Speed, &["th3"], spec)?;
     let th = |n: &str| r.value(n).filter(|v| v.is_finite()).unwrap_or(0.0);
     let (th1, th2, th3) = (th("th1"), th("th2"), th("th3"));
-    let u0 = models
-        .get("speed_linear")
-        .and_then(|m| m.operating_speed_m_s)
-        .filter(|u| *u > 0.05)
-        .ok_or("the surge model's operating speed is unknown")?;
+    let u0 = plants::law_speed(models, "speed_linear", None, "surge")?;
     let nn = -(th1 * u0 + th2 * u0.abs() * u0) / th3;
     if !(th3 > 0.0 && nn > 0.0) {
         return Err(format!(

@@ -262,6 +262,22 @@ fn pick<'a>(
     }
 }
 
+/// The speed a linearising law is designed at, m/s: the operating speed of the loop's linear
+/// model `linear` (the log's), else `fallback`; or why there is none (`model` names the law's).
+pub(super) fn law_speed(
+    models: &Models,
+    linear: &str,
+    fallback: Option<f64>,
+    model: &str,
+) -> Result<f64, String> {
+    models
+        .get(linear)
+        .and_then(|m| m.operating_speed_m_s)
+        .or(fallback)
+        .filter(|u| *u > 0.05)
+        .ok_or_else(|| format!("the {model} model's operating speed is unknown"))
+}
+
 /// A nonlinear model a linearising law is designed on: its chosen estimate and where it came
 /// from, gated as the linear models are (held-out Fit, the relative σ of `keys`).
 pub(super) fn law_model<'a>(

@@ -160,3 +160,18 @@ pub fn rewrite(src: &Path, dst: &Path, mut edit: impl FnMut(&str, u64, &[u8]) ->
     }
     w.finish().unwrap();
 }
+
+/// The entry of loop `name` in a gains.json's `loops`.
+pub fn json_loop<'a>(j: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
+    j["loops"]
+        .as_array()
+        .and_then(|a| a.iter().find(|l| l["name"] == name))
+        .unwrap_or_else(|| panic!("no loop {name} in {j}"))
+}
+
+/// The gains.json in the folder `out`.
+pub fn gains_json(out: &Path) -> serde_json::Value {
+    let p = out.join("gains.json");
+    let text = std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}

@@ -6,7 +6,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::common::{run, shipped_log, tmp};
+use crate::common::{gains_json, json_loop, run, shipped_log, tmp};
 use lolo_id::base::Loop;
 use lolo_id::control::laws::Law;
 use lolo_id::control::GainSet;
@@ -23,7 +23,7 @@ fn a_failed_linear_pitch_model_takes_the_pitch_law_and_depth_cascades_over_it() 
         "{stdout}\n{err}"
     );
     let json = gains_json(&out);
-    let lp = |name: &str| json_loop(&json, name);
+    let lp = |name: &str| json_loop(&json, name).clone();
     let pitch = lp("pitch");
     assert_eq!(pitch["method"], "feedback_linearisation", "{pitch}");
     assert!(
@@ -95,7 +95,8 @@ fn a_one_propeller_vehicle_flies_the_speed_law_as_designed() {
     ]);
     assert!(ok, "{err}");
     let (out, stdout, err) = tuned_with_gate(&dir, &log, 93.0);
-    let speed = json_loop(&gains_json(&out), "speed");
+    let j = gains_json(&out);
+    let speed = json_loop(&j, "speed");
     assert_eq!(speed["method"], "feedback_linearisation", "{stdout}\n{err}");
     let nise = speed["on_truth"]["normalised_ise"].as_f64().unwrap();
     let os = speed["on_truth"]["metrics"]["overshoot_pct"]
@@ -164,20 +165,6 @@ fn tuned_with_gate(dir: &Path, log: &Path, gate: f64) -> (PathBuf, String, Strin
         out.to_str().unwrap(),
     ]);
     (out, stdout, err)
-}
-
-fn gains_json(out: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(out.join("gains.json")).unwrap()).unwrap()
-}
-
-fn json_loop(json: &serde_json::Value, name: &str) -> serde_json::Value {
-    json["loops"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|l| l["name"] == name)
-        .unwrap_or_else(|| panic!("no loop {name} in gains.json"))
-        .clone()
 }
 
 /// The pitch law's design speed as gains.json's pitch loop gives it (its step's u0), m/s.

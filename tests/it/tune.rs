@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use lolo_id::control::GainSet;
 
-use crate::common::{run, shipped_log, tmp};
+use crate::common::{gains_json, json_loop, run, shipped_log, tmp};
 
 fn read(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
@@ -754,13 +754,6 @@ fn limits_come_from_the_topic_map_and_are_said_so() {
 }
 
 /// The loop `name` of a gains.json.
-fn json_loop<'a>(j: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
-    j["loops"]
-        .as_array()
-        .and_then(|a| a.iter().find(|l| l["name"] == name))
-        .unwrap_or_else(|| panic!("no loop {name} in {j}"))
-}
-
 #[test]
 fn a_plant_faster_than_the_loop_gets_imc_and_says_why() {
     let dir = tmp("imc");
@@ -971,13 +964,8 @@ fn a_vehicle_with_quadratic_yaw_gets_heading_by_feedback_linearisation() {
         stdout.contains("heading: PID by feedback linearisation"),
         "{stdout}"
     );
-    let j: serde_json::Value = serde_json::from_str(&read(&out.join("gains.json"))).unwrap();
-    let h = j["loops"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|l| l["name"] == "heading")
-        .unwrap();
+    let j = gains_json(&out);
+    let h = json_loop(&j, "heading");
     assert!(h["refused"].is_null(), "{h}");
     assert_eq!(h["method"], "feedback_linearisation", "{h}");
     assert_eq!(h["structure"], "PID", "{h}");
@@ -1045,13 +1033,8 @@ fn a_nonlinear_only_heading_that_fails_its_checks_is_refused() {
         "--no-rrd",
     ]);
     assert!(!ok, "the heading loop must be refused:\n{stdout}\n{err}");
-    let j: serde_json::Value = serde_json::from_str(&read(&out.join("gains.json"))).unwrap();
-    let h = j["loops"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|l| l["name"] == "heading")
-        .unwrap();
+    let j = gains_json(&out);
+    let h = json_loop(&j, "heading");
     let why = h["refused"].as_str().unwrap_or_else(|| panic!("{h}"));
     for want in [
         "at the spec's ω = 3.0000",
@@ -1121,13 +1104,8 @@ fn a_speed_model_that_fails_its_gate_gets_speed_by_feedback_linearisation_of_the
         stdout.contains("speed: PI by feedback linearisation"),
         "{stdout}"
     );
-    let j: serde_json::Value = serde_json::from_str(&read(&out.join("gains.json"))).unwrap();
-    let s = j["loops"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|l| l["name"] == "speed")
-        .unwrap();
+    let j = gains_json(&out);
+    let s = json_loop(&j, "speed");
     assert!(s["refused"].is_null(), "{s}");
     assert_eq!(s["method"], "feedback_linearisation", "{s}");
     assert_eq!(s["structure"], "PI", "{s}");
